@@ -1,0 +1,13 @@
+"""fs-lap-env: exact QSS lap-time simulation and a Gymnasium lap environment for Formula Student."""
+
+from fs_lap_env.errors import InputError
+from fs_lap_env.qss import QSSResult, batch_lap_times, lap_time, solve_qss
+from fs_lap_env.track import Track, load_track, track_names
+from fs_lap_env.vehicle import VehicleParams, load_vehicle, preset_names
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "InputError", "QSSResult", "Track", "VehicleParams", "batch_lap_times", "lap_time",
+    "load_track", "load_vehicle", "preset_names", "solve_qss", "track_names",
+]

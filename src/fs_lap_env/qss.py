@@ -1,0 +1,415 @@
+"""Quasi-steady-state (QSS) lap-time solver: the exact optimum of the 1-D point-mass problem.
+
+The problem: choose v(s) ≥ 0 to minimise ∫ ds / v subject to
+``dv²/ds ∈ [−2 a⁻(v, κ), 2 a⁺(v, κ)]`` and ``v ≤ v_lim(κ)``. Its solution is the
+largest feasible speed everywhere: the pointwise minimum of the speed cap, the
+forward full-throttle pass and the backward full-brake pass. On a grid that
+places a node on every piece boundary (curvature is constant between nodes),
+each pass integrates w = v² over each interval with a second-order (Heun)
+step, so the lap time converges as O(ds²) to the exact value (see
+``docs/qss.md`` for the convergence table). Time between nodes is
+2 ds / (v_i + v_{i+1}), exact for constant acceleration and finite at v = 0.
+
+A flying lap is periodic, v(0) = v(L): both passes start at the node with the
+lowest cap, where any periodic optimum sits at that cap, and run once round
+the loop. A track with no binding cap is iterated lap after lap to its fixed point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
+
+import numpy as np
+from numba import njit, prange
+
+from fs_lap_env.errors import InputError
+from fs_lap_env.track import Track, load_track
+from fs_lap_env.vehicle import (
+    VehicleParams,
+    accel_max,
+    corner_speed_limit,
+    decel_max,
+    gear_index,
+    load_vehicle,
+)
+
+DEFAULT_RESOLUTION_M = 0.05
+
+
+@njit(cache=True)
+def piece_caps(piece_kappa: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Speed cap v_lim of each piece [m/s] (inf where flat out)."""
+    out = np.empty(piece_kappa.shape[0])
+    for i in range(piece_kappa.shape[0]):
+        out[i] = corner_speed_limit(piece_kappa[i], p)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _heun(w: float, kappa: float, ds: float, p: np.ndarray, braking: bool) -> float:
+    """Integrate w = v² over ds at full throttle (or, backwards, full brake)."""
+    v = math.sqrt(w)
+    k1 = 2.0 * (decel_max(v, kappa, p) if braking else accel_max(v, kappa, p))
+    w1 = w + ds * k1
+    if w1 < 0.0:
+        w1 = 0.0
+    v1 = math.sqrt(w1)
+    k2 = 2.0 * (decel_max(v1, kappa, p) if braking else accel_max(v1, kappa, p))
+    out = w + 0.5 * ds * (k1 + k2)
+    return out if out > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd):
+    """Forward and backward passes into out_w (nodes) and out_fwd (forward-only speeds²)."""
+    n = ds.shape[0]
+    node_cap2 = np.empty(n + 1)
+    for j in range(1, n):
+        a = cap2_piece[piece[j - 1]]
+        b = cap2_piece[piece[j]]
+        node_cap2[j] = a if a < b else b
+    if closed:
+        c = min(cap2_piece[piece[0]], cap2_piece[piece[n - 1]])
+        node_cap2[0] = c
+        node_cap2[n] = c
+    else:
+        node_cap2[0] = cap2_piece[piece[0]]
+        node_cap2[n] = cap2_piece[piece[n - 1]]
+
+    if standing or not closed:
+        # Forward from the start (standing: rest), backward from the free finish.
+        w = 0.0 if standing else node_cap2[0]
+        out_fwd[0] = w
+        for i in range(n):
+            w = _heun(w, kappa[i], ds[i], p, False)
+            c = node_cap2[i + 1]
+            if w > c:
+                w = c
+            out_fwd[i + 1] = w
+        w = out_fwd[n]
+        out_w[n] = w
+        for i in range(n - 1, -1, -1):
+            w = _heun(w, kappa[i], ds[i], p, True)
+            if w > out_fwd[i]:
+                w = out_fwd[i]
+            out_w[i] = w
+        return
+
+    # Periodic lap: start both passes at the lowest node cap.
+    k0 = 0
+    for j in range(n):
+        if node_cap2[j] < node_cap2[k0]:
+            k0 = j
+    w0 = node_cap2[k0]
+    if not math.isfinite(w0):
+        w0 = 0.0
+    for _lap in range(1000):
+        w = w0
+        out_fwd[k0] = w
+        for m in range(n):
+            i = (k0 + m) % n
+            w = _heun(w, kappa[i], ds[i], p, False)
+            c = node_cap2[i + 1]
+            if w > c:
+                w = c
+            out_fwd[(i + 1) % n] = w
+        if abs(w - w0) <= 1e-12 * max(1.0, w0):
+            break
+        w0 = w
+    out_fwd[n] = out_fwd[0]
+    w = out_fwd[k0]
+    out_w[k0] = w
+    for m in range(n):
+        i = (k0 - 1 - m) % n
+        w = _heun(w, kappa[i], ds[i], p, True)
+        if w > out_fwd[i]:
+            w = out_fwd[i]
+        out_w[i] = w
+    out_w[n] = out_w[0]
+
+
+@njit(cache=True)
+def _times(w, ds, out_t):
+    """Cumulative time at nodes [s]; inf if the car is stuck at rest."""
+    t = 0.0
+    out_t[0] = 0.0
+    for i in range(ds.shape[0]):
+        vs = math.sqrt(w[i]) + math.sqrt(w[i + 1])
+        t += 2.0 * ds[i] / vs if vs > 0.0 else math.inf
+        out_t[i + 1] = t
+    return t
+
+
+@njit(cache=True)
+def _lap_time_kernel(piece_kappa, piece, kappa, ds, p, closed, standing):
+    cap2 = piece_caps(piece_kappa, p) ** 2
+    n = ds.shape[0]
+    w = np.empty(n + 1)
+    fwd = np.empty(n + 1)
+    t = np.empty(n + 1)
+    _passes(cap2, piece, kappa, ds, p, closed, standing, w, fwd)
+    return _times(w, ds, t)
+
+
+@njit(cache=True, parallel=True)
+def _batch_lap_times(piece_kappa, piece, kappa, ds, packed, closed, standing):
+    out = np.empty(packed.shape[0])
+    for b in prange(packed.shape[0]):
+        out[b] = _lap_time_kernel(piece_kappa, piece, kappa, ds, packed[b], closed, standing)
+    return out
+
+
+@dataclass(frozen=True)
+class SegmentResult:
+    """QSS figures for one named section of the track (speeds m/s, time s)."""
+
+    name: str
+    kind: str
+    radius_m: float
+    length_m: float
+    v_cap_m_s: float
+    entry_m_s: float
+    exit_m_s: float
+    min_m_s: float
+    max_m_s: float
+    time_s: float
+
+
+@dataclass(frozen=True)
+class BrakingZone:
+    """A maximal interval of falling QSS speed, ending where the next corner's cap is reached.
+
+    Attributes:
+        s_start_m: braking point, distance from the start line [m].
+        s_end_m: end of braking [m].
+        corner: section whose cap ends the zone.
+        before_corner_m: distance from the braking point to that corner's entry [m].
+        v_start_m_s, v_end_m_s: speeds at the braking point and at the end [m/s].
+    """
+
+    index: int
+    s_start_m: float
+    s_end_m: float
+    corner: str
+    corner_entry_m: float
+    before_corner_m: float
+    v_start_m_s: float
+    v_end_m_s: float
+
+    @property
+    def length_m(self) -> float:
+        return self.s_end_m - self.s_start_m
+
+
+class QSSResult:
+    """A solved QSS lap: arrays along s and the tables built from them.
+
+    Attributes:
+        s_m, v_m_s, t_s: node distance [m], speed [m/s], time [s].
+        lap_time_s: total time [s].
+    """
+
+    def __init__(self, track: Track, vehicle: VehicleParams, start: str, ds_m: float,
+                 s: np.ndarray, piece: np.ndarray, kappa: np.ndarray, w: np.ndarray,
+                 w_fwd: np.ndarray, t: np.ndarray, caps: np.ndarray):
+        self.track = track
+        self.vehicle = vehicle
+        self.start = start
+        self.resolution_m = ds_m
+        self.s_m = s
+        self.piece_of_interval = piece
+        self.kappa = kappa
+        self.v_m_s = np.sqrt(w)
+        self.v_forward_m_s = np.sqrt(w_fwd)
+        self.t_s = t
+        self.piece_caps_m_s = caps
+        self.lap_time_s = float(t[-1])
+
+    @cached_property
+    def gear(self) -> np.ndarray:
+        """Gear (1-based) at each node."""
+        p = self.vehicle.packed
+        return np.array([gear_index(v, p) + 1 for v in self.v_m_s])
+
+    @cached_property
+    def cap_m_s(self) -> np.ndarray:
+        """Speed cap at each node [m/s]: the lower of the two adjacent intervals' caps."""
+        c = self.piece_caps_m_s[self.piece_of_interval]
+        left = np.concatenate(([c[-1] if self.track.closed else c[0]], c))
+        right = np.concatenate((c, [c[0] if self.track.closed else c[-1]]))
+        return np.minimum(left, right)
+
+    def speed_at(self, s_m: np.ndarray | float) -> np.ndarray:
+        """QSS speed at distance s (wrapped on a closed track) [m/s]."""
+        return np.interp(self._wrap(s_m), self.s_m, self.v_m_s)
+
+    def time_at(self, s_m: np.ndarray | float) -> np.ndarray:
+        """QSS time to reach distance s from the start line [s]."""
+        return np.interp(self._wrap(s_m), self.s_m, self.t_s)
+
+    def _wrap(self, s_m):
+        s = np.asarray(s_m, dtype=float)
+        return np.mod(s, self.track.length_m) if self.track.closed else s
+
+    @cached_property
+    def segments(self) -> list[SegmentResult]:
+        """Per-section table: entry, exit, min, max speed and time."""
+        out = []
+        for k, sec in enumerate(self.track.sections):
+            i0 = int(np.searchsorted(self.s_m, sec.s_start_m - 1e-9))
+            i1 = int(np.searchsorted(self.s_m, sec.s_end_m - 1e-9))
+            v = self.v_m_s[i0 : i1 + 1]
+            pieces = np.flatnonzero(self.track.piece_section == k)
+            cap = float(np.min(self.piece_caps_m_s[pieces]))
+            out.append(SegmentResult(
+                sec.name, sec.kind, sec.radius_m, sec.length_m, cap,
+                float(v[0]), float(v[-1]), float(v.min()), float(v.max()),
+                float(self.t_s[i1] - self.t_s[i0]),
+            ))
+        return out
+
+    @cached_property
+    def braking_zones(self) -> list[BrakingZone]:
+        """Braking zones (SPEC §7): where the backward (braking) pass sets a falling speed."""
+        v, fwd = self.v_m_s, self.v_forward_m_s
+        n = len(v) - 1
+        # An interval brakes where the speed falls to a node held below the full-throttle curve.
+        braking = (v[1:] < v[:-1] - 1e-9) & (v[1:] < fwd[1:] - 1e-9)
+        if not braking.any():
+            return []
+        idx = np.flatnonzero(braking)
+        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+        if self.track.closed and len(runs) > 1 and runs[0][0] == 0 and runs[-1][-1] == n - 1:
+            runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
+        zones = []
+        L = self.track.length_m
+        for r in sorted(runs, key=lambda r: self.s_m[r[0]]):
+            i_start, i_end = int(r[0]), int(r[-1]) + 1
+            s0, s1 = float(self.s_m[i_start]), float(self.s_m[i_end])
+            # The corner whose cap ends the zone is the interval after the end node.
+            nxt = i_end % n if self.track.closed else min(i_end, n - 1)
+            sec = self.track.sections[int(self.track.piece_section[self.piece_of_interval[nxt]])]
+            entry = sec.s_start_m
+            before = (entry - s0) % L if self.track.closed else entry - s0
+            zones.append(BrakingZone(len(zones) + 1, s0, s1, sec.name, entry, before,
+                                     float(v[i_start]), float(v[i_end])))
+        return zones
+
+    def to_dict(self) -> dict:
+        """Machine-readable results (units in the key names)."""
+        return {
+            "track": self.track.name,
+            "vehicle": self.vehicle.name,
+            "start": self.start,
+            "resolution_m": self.resolution_m,
+            "lap_length_m": self.track.length_m,
+            "lap_time_s": self.lap_time_s,
+            "v_max_m_s": float(self.v_m_s.max()),
+            "v_min_m_s": float(self.v_m_s.min()),
+            "segments": [
+                {
+                    "name": sg.name, "type": sg.kind,
+                    "radius_m": None if math.isinf(sg.radius_m) else sg.radius_m,
+                    "length_m": sg.length_m,
+                    "v_cap_m_s": None if math.isinf(sg.v_cap_m_s) else sg.v_cap_m_s,
+                    "entry_m_s": sg.entry_m_s, "exit_m_s": sg.exit_m_s,
+                    "min_m_s": sg.min_m_s, "max_m_s": sg.max_m_s, "time_s": sg.time_s,
+                }
+                for sg in self.segments
+            ],
+            "braking_zones": [
+                {
+                    "index": z.index, "braking_point_m": z.s_start_m, "end_m": z.s_end_m,
+                    "corner": z.corner, "corner_entry_m": z.corner_entry_m,
+                    "before_corner_m": z.before_corner_m,
+                    "v_start_m_s": z.v_start_m_s, "v_end_m_s": z.v_end_m_s,
+                }
+                for z in self.braking_zones
+            ],
+        }
+
+
+_GRID_CACHE: dict[tuple[int, float], tuple] = {}
+
+
+def _grid(track: Track, ds_m: float):
+    key = (id(track), ds_m)
+    hit = _GRID_CACHE.get(key)
+    if hit is None or hit[0] is not track:
+        s, kappa, piece = track.grid(ds_m)
+        hit = (track, s, np.ascontiguousarray(kappa), np.ascontiguousarray(piece), np.diff(s))
+        if len(_GRID_CACHE) > 64:
+            _GRID_CACHE.clear()
+        _GRID_CACHE[key] = hit
+    return hit[1:]
+
+
+def _resolve(track, vehicle, start) -> tuple[Track, VehicleParams, str]:
+    track = load_track(track)
+    vehicle = load_vehicle(vehicle)
+    start = start or track.default_start
+    if start not in ("standing", "flying"):
+        raise InputError(f"start must be 'standing' or 'flying', got '{start}'")
+    if start == "flying" and not track.closed:
+        raise InputError(f"track {track.name} is an open run: a flying lap needs a closed track")
+    track.check_vehicle(vehicle.min_turn_radius_m, vehicle.name)
+    return track, vehicle, start
+
+
+def solve_qss(
+    track: Track | str,
+    vehicle: VehicleParams | str,
+    start: Literal["standing", "flying"] | None = None,
+    resolution_m: float = DEFAULT_RESOLUTION_M,
+) -> QSSResult:
+    """Solve the QSS lap of ``vehicle`` on ``track``.
+
+    Args:
+        track: a Track, a shipped track name or a track file.
+        vehicle: VehicleParams, a preset name or a vehicle YAML file.
+        start: "standing" (v(0) = 0) or "flying" (periodic); default: the track's.
+        resolution_m: grid spacing [m]; every segment boundary is a node.
+    """
+    track, vehicle, start = _resolve(track, vehicle, start)
+    s, kappa, piece, ds = _grid(track, resolution_m)
+    p = vehicle.packed
+    caps = piece_caps(track.piece_kappa, p)
+    w = np.empty(len(s))
+    fwd = np.empty(len(s))
+    t = np.empty(len(s))
+    _passes(caps**2, piece, kappa, ds, p, track.closed, start == "standing", w, fwd)
+    lap = _times(w, ds, t)
+    if not math.isfinite(lap):
+        raise InputError(f"{vehicle.name} cannot move from rest on {track.name} (no traction at 0 m/s)")
+    return QSSResult(track, vehicle, start, resolution_m, s, piece, kappa, w, fwd, t, caps)
+
+
+def lap_time(track: Track | str, vehicle: VehicleParams | str,
+             start: str | None = None, resolution_m: float = DEFAULT_RESOLUTION_M) -> float:
+    """QSS lap time only [s]: the compiled kernel, no tables built."""
+    track, vehicle, start = _resolve(track, vehicle, start)
+    s, kappa, piece, ds = _grid(track, resolution_m)
+    return float(_lap_time_kernel(track.piece_kappa, piece, kappa, ds, vehicle.packed,
+                                  track.closed, start == "standing"))
+
+
+def batch_lap_times(track: Track | str, vehicles: list[VehicleParams] | np.ndarray,
+                    start: str | None = None, resolution_m: float = 0.5) -> np.ndarray:
+    """Lap times [s] of many vehicle variants, in parallel over the CPU cores.
+
+    ``vehicles`` is a list of VehicleParams or an (n, N_PARAMS) array of packed vectors.
+    """
+    track = load_track(track)
+    if isinstance(vehicles, np.ndarray):
+        packed = np.ascontiguousarray(vehicles, dtype=float)
+        first = None
+    else:
+        packed = np.stack([v.packed for v in vehicles])
+        first = vehicles[0]
+    track, _, start = _resolve(track, first or "ojaswat2020", start)
+    s, kappa, piece, ds = _grid(track, resolution_m)
+    return _batch_lap_times(track.piece_kappa, piece, kappa, ds, packed, track.closed,
+                            start == "standing")

@@ -1,0 +1,481 @@
+"""Tracks: ordered constant-curvature pieces along the centre line, with named sections.
+
+A track is stored as pieces of constant curvature: boundaries ``piece_s_m``
+(K+1 distances from the start line, m) and signed curvatures ``piece_kappa``
+(K values, 1/m, + left). Segment tracks (straights and arcs from a YAML/TOML
+file) carry their analytic curvature exactly, one piece per segment; centre-line
+tracks (CSV of x, y) are smoothed by a spline and resampled into short pieces.
+``sections`` name the parts a person talks about: the paper's S1…C21, or the
+straights and corners (T1, T2, …) found in a centre line.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from fs_lap_env._resources import data_dir
+from fs_lap_env.errors import InputError, format_pydantic_error
+
+StartMode = Literal["standing", "flying"]
+
+
+@dataclass(frozen=True)
+class Section:
+    """A named part of the track: a straight or a corner.
+
+    Attributes:
+        name: label used in tables (S1, C4, T7, …).
+        kind: "straight" or "arc".
+        s_start_m, s_end_m: distances from the start line [m].
+        radius_m: radius for an arc (smallest radius for a centre-line corner), inf for a straight.
+        turn: "left", "right" or None (unknown).
+    """
+
+    name: str
+    kind: Literal["straight", "arc"]
+    s_start_m: float
+    s_end_m: float
+    radius_m: float = math.inf
+    turn: Literal["left", "right"] | None = None
+
+    @property
+    def length_m(self) -> float:
+        return self.s_end_m - self.s_start_m
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A race track as constant-curvature pieces plus named sections.
+
+    Attributes:
+        name: track id.
+        piece_s_m: (K+1,) piece boundaries from 0 to the lap length [m].
+        piece_kappa: (K,) signed curvature of each piece [1/m], + is a left turn;
+            0 for a straight or where the turn direction is unknown and the arc is drawn left.
+        piece_section: (K,) index into ``sections`` for each piece.
+        sections: named straights and corners.
+        closed: True for a circuit (a lap returns to the start line).
+        default_start: "flying" or "standing".
+        xy_m: optional (M, 2) centre-line points for a top-down view.
+        source: where the data comes from.
+    """
+
+    name: str
+    piece_s_m: np.ndarray
+    piece_kappa: np.ndarray
+    piece_section: np.ndarray
+    sections: tuple[Section, ...]
+    closed: bool = True
+    default_start: StartMode = "flying"
+    xy_m: np.ndarray | None = None
+    source: str = ""
+    description: str = ""
+    directions_known: bool = True
+    origin: str = field(default="", repr=False)
+
+    @property
+    def length_m(self) -> float:
+        """Lap length along the centre line [m]."""
+        return float(self.piece_s_m[-1])
+
+    @property
+    def min_radius_m(self) -> float:
+        k = float(np.max(np.abs(self.piece_kappa))) if len(self.piece_kappa) else 0.0
+        return math.inf if k == 0 else 1.0 / k
+
+    def section_at(self, s_m: float) -> Section:
+        """Section containing distance s (wrapped on a closed track)."""
+        return self.sections[int(self.piece_section[self.piece_index(s_m)])]
+
+    def piece_index(self, s_m: float) -> int:
+        s = s_m % self.length_m if self.closed else min(max(s_m, 0.0), self.length_m)
+        i = int(np.searchsorted(self.piece_s_m, s, side="right")) - 1
+        return min(max(i, 0), len(self.piece_kappa) - 1)
+
+    def grid(self, ds_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Solver grid: nodes s (every piece boundary exactly), interval κ, interval piece index.
+
+        Each piece of length ℓ is split into ceil(ℓ/ds) equal intervals.
+        """
+        if not (ds_m > 0 and math.isfinite(ds_m)):
+            raise InputError(f"resolution must be a positive number of metres, got {ds_m}")
+        lengths = np.diff(self.piece_s_m)
+        counts = np.maximum(1, np.ceil(lengths / ds_m - 1e-9).astype(np.int64))
+        piece_of_interval = np.repeat(np.arange(len(lengths)), counts)
+        first = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        frac = (np.arange(counts.sum()) - first[piece_of_interval]) / counts[piece_of_interval]
+        starts = self.piece_s_m[piece_of_interval] + frac * lengths[piece_of_interval]
+        s = np.append(starts, self.length_m)
+        return s, self.piece_kappa[piece_of_interval], piece_of_interval
+
+    def check_vehicle(self, min_turn_radius_m: float, vehicle_name: str = "the vehicle") -> None:
+        """Refuse a track whose tightest radius is below the car's physical minimum."""
+        k = np.abs(self.piece_kappa)
+        if not len(k) or k.max() * min_turn_radius_m <= 1.0:
+            return
+        i = int(np.argmax(k))
+        sec = self.sections[int(self.piece_section[i])]
+        raise InputError(
+            f"{self.origin or self.name}: section {sec.name} (s = {self.piece_s_m[i]:.1f} m): "
+            f"radius {1.0 / k[i]:.3f} m is below {vehicle_name}'s minimum turning radius "
+            f"{min_turn_radius_m} m"
+        )
+
+    def geometry(self, ds_m: float = 0.5) -> np.ndarray | None:
+        """Centre-line points (M, 2) [m]: the given ones, or integrated from curvature.
+
+        Returns None for a segment track whose turn directions are unknown.
+        """
+        if self.xy_m is not None:
+            return self.xy_m
+        if not self.directions_known:
+            return None
+        s, kappa, _ = self.grid(ds_m)
+        dsi = np.diff(s)
+        heading = np.concatenate(([0.0], np.cumsum(kappa * dsi)))
+        mid = heading[:-1] + 0.5 * kappa * dsi
+        x = np.concatenate(([0.0], np.cumsum(np.cos(mid) * dsi)))
+        y = np.concatenate(([0.0], np.cumsum(np.sin(mid) * dsi)))
+        return np.column_stack([x, y])
+
+
+# ---------------------------------------------------------------------------
+# Segment tracks
+# ---------------------------------------------------------------------------
+
+FiniteLength = Field(gt=0, allow_inf_nan=False)
+
+
+class SegmentSpec(BaseModel):
+    """One row of a segment track file."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = None
+    type: Literal["straight", "arc"]
+    length_m: float = FiniteLength
+    radius_m: float | None = Field(None, gt=0, allow_inf_nan=False)
+    turn: Literal["left", "right"] | None = None
+
+    @model_validator(mode="after")
+    def _radius_matches_type(self) -> "SegmentSpec":
+        if self.type == "arc" and self.radius_m is None:
+            raise ValueError("an arc needs radius_m")
+        if self.type == "straight" and (self.radius_m is not None or self.turn is not None):
+            raise ValueError("a straight takes no radius_m or turn")
+        return self
+
+
+class TrackHeader(BaseModel):
+    """Top-level keys of a segment track file (besides ``segments``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str
+    description: str = ""
+    source: str = ""
+    closed: bool = True
+    start: StartMode = "flying"
+    segments: list = Field(min_length=1)
+
+
+def track_from_segments(
+    name: str,
+    segments: list[dict] | list[SegmentSpec],
+    closed: bool = True,
+    default_start: StartMode = "flying",
+    source: str = "",
+    description: str = "",
+    origin: str = "",
+) -> Track:
+    """Build a track from straights and arcs (dicts as in the file format, or SegmentSpec)."""
+    specs: list[SegmentSpec] = []
+    where = origin or name
+    for i, raw in enumerate(segments, start=1):
+        if isinstance(raw, SegmentSpec):
+            specs.append(raw)
+            continue
+        if not isinstance(raw, dict):
+            raise InputError(f"{where}: segment {i}: expected a mapping, got {raw!r}")
+        label = f"segment {i}" + (f" ({raw['name']})" if isinstance(raw.get("name"), str) else "")
+        try:
+            specs.append(SegmentSpec(**raw))
+        except ValidationError as exc:
+            raise InputError(format_pydantic_error(exc, where, label)) from None
+    s = [0.0]
+    kappa, sections = [], []
+    counters = {"straight": 0, "arc": 0}
+    directions_known = True
+    seen: set[str] = set()
+    for i, sp in enumerate(specs):
+        counters[sp.type] += 1
+        label = sp.name or ("S" if sp.type == "straight" else "C") + str(counters[sp.type])
+        if label in seen:
+            raise InputError(f"{where}: segment {i + 1}: field 'name': '{label}' is used twice")
+        seen.add(label)
+        start = s[-1]
+        s.append(start + sp.length_m)
+        if sp.type == "straight":
+            kappa.append(0.0)
+            sections.append(Section(label, "straight", start, s[-1]))
+        else:
+            if sp.turn is None:
+                directions_known = False
+            sign = -1.0 if sp.turn == "right" else 1.0
+            kappa.append(sign / sp.radius_m)
+            sections.append(Section(label, "arc", start, s[-1], sp.radius_m, sp.turn))
+    return Track(
+        name=name,
+        piece_s_m=np.asarray(s),
+        piece_kappa=np.asarray(kappa),
+        piece_section=np.arange(len(specs)),
+        sections=tuple(sections),
+        closed=closed,
+        default_start=default_start,
+        source=source,
+        description=description,
+        directions_known=directions_known,
+        origin=origin,
+    )
+
+
+def _read_mapping(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text) if path.suffix == ".toml" else yaml.safe_load(text)
+    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise InputError(f"{path}: not valid {path.suffix[1:].upper()}{at}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping with 'name' and 'segments'")
+    return data
+
+
+def load_segment_file(path: Path) -> Track:
+    """Load a YAML or TOML segment track (see ``tracks/fb2020_endurance.yaml``)."""
+    data = _read_mapping(path)
+    data.setdefault("name", path.stem)
+    try:
+        header = TrackHeader(**data)
+    except ValidationError as exc:
+        raise InputError(format_pydantic_error(exc, str(path))) from None
+    return track_from_segments(
+        header.name,
+        header.segments,
+        closed=header.closed,
+        default_start=header.start,
+        source=header.source,
+        description=header.description,
+        origin=str(path),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Centre-line tracks
+# ---------------------------------------------------------------------------
+
+CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+STRAIGHT_CURVATURE = 1.0 / 200.0  # |κ| below this counts as straight when naming sections [1/m]
+
+
+def read_centreline_csv(path: Path) -> np.ndarray:
+    """Read ``x_m, y_m[, w_tr_right_m, w_tr_left_m]`` rows (header optional, '#' allowed)."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read as text ({exc})") from None
+    rows: list[list[float]] = []
+    ncols = None
+    for lineno, line in enumerate(lines, start=1):
+        text = line.strip()
+        if not text:
+            continue
+        cells = [c.strip() for c in next(csv.reader([text.lstrip("#")]))]
+        if text.startswith("#") or not rows and not _is_number(cells[0]):
+            header = [c for c in cells if c]
+            if header and not rows and ncols is None:
+                unknown = [c for c in header if c not in CSV_COLUMNS]
+                if unknown:
+                    raise InputError(
+                        f"{path}, row {lineno}: unknown column '{unknown[0]}' "
+                        f"(expected {', '.join(CSV_COLUMNS)})"
+                    )
+            continue
+        if ncols is None:
+            ncols = len(cells)
+            if ncols not in (2, 4):
+                raise InputError(
+                    f"{path}, row {lineno}: expected 2 or 4 columns ({', '.join(CSV_COLUMNS)}), "
+                    f"got {ncols}"
+                )
+        if len(cells) != ncols:
+            raise InputError(f"{path}, row {lineno}: expected {ncols} values, got {len(cells)}")
+        values = []
+        for col, cell in zip(CSV_COLUMNS, cells):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(f"{path}, row {lineno}: field '{col}': '{cell}' is not a number") from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}, row {lineno}: field '{col}': {cell} is not finite")
+            if col.startswith("w_") and value < 0:
+                raise InputError(f"{path}, row {lineno}: field '{col}': width {value} is negative")
+            values.append(value)
+        rows.append(values)
+    if len(rows) < 4:
+        raise InputError(f"{path}: a centre line needs at least 4 points, got {len(rows)}")
+    pts = np.asarray(rows)
+    step = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+    if np.any(step == 0):
+        i = int(np.argmax(step == 0))
+        raise InputError(f"{path}: points {i + 1} and {i + 2} coincide (zero-length step)")
+    return pts
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def track_from_centreline(
+    name: str,
+    xy_m: np.ndarray,
+    closed: bool = True,
+    ds_m: float = 5.0,
+    smoothing_m: float = 0.05,
+    default_start: StartMode | None = None,
+    source: str = "",
+    origin: str = "",
+) -> Track:
+    """Track from centre-line points via a smoothing spline.
+
+    Args:
+        xy_m: (n, 2) points [m] in driving order; a closed track's last point need not repeat the first.
+        closed: circuit (periodic spline) or open run.
+        ds_m: length of the constant-curvature pieces after resampling [m].
+        smoothing_m: RMS distance the spline may stray from the points [m].
+    """
+    from scipy.interpolate import splev, splprep
+
+    xy = np.asarray(xy_m, dtype=float)[:, :2]
+    if closed and np.hypot(*(xy[0] - xy[-1])) < 1e-9:
+        xy = xy[:-1]
+    if closed:
+        xy = np.vstack([xy, xy[:1]])
+    chord = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+    n = len(xy)
+    tck, _ = splprep(
+        [xy[:, 0], xy[:, 1]], u=chord, s=n * smoothing_m**2, per=1 if closed else 0, k=5
+    )
+    # Arc length by dense quadrature of the spline speed, then resample uniformly in s.
+    dense = np.linspace(chord[0], chord[-1], 20 * n + 1)
+    dx, dy = splev(dense, tck, der=1)
+    speed = np.hypot(dx, dy)
+    s_dense = np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(dense))))
+    length = float(s_dense[-1])
+    k = max(1, int(round(length / ds_m)))
+    s_nodes = np.linspace(0.0, length, k + 1)
+    u_mid = np.interp(0.5 * (s_nodes[1:] + s_nodes[:-1]), s_dense, dense)
+    d1x, d1y = splev(u_mid, tck, der=1)
+    d2x, d2y = splev(u_mid, tck, der=2)
+    kappa = (d1x * d2y - d1y * d2x) / np.power(d1x**2 + d1y**2, 1.5)
+    px, py = splev(np.interp(s_nodes, s_dense, dense), tck)
+    sections, piece_section = _sections_from_curvature(s_nodes, kappa)
+    return Track(
+        name=name,
+        piece_s_m=s_nodes,
+        piece_kappa=np.asarray(kappa),
+        piece_section=piece_section,
+        sections=sections,
+        closed=closed,
+        default_start=default_start or ("flying" if closed else "standing"),
+        xy_m=np.column_stack([px, py]),
+        source=source,
+        origin=origin,
+    )
+
+
+def _sections_from_curvature(s: np.ndarray, kappa: np.ndarray) -> tuple[tuple[Section, ...], np.ndarray]:
+    """Group pieces into straights (S1, S2, …) and corners (T1, T2, …)."""
+    is_corner = np.abs(kappa) >= STRAIGHT_CURVATURE
+    sections: list[Section] = []
+    piece_section = np.empty(len(kappa), dtype=np.int64)
+    start = 0
+    n_s = n_t = 0
+    for i in range(1, len(kappa) + 1):
+        if i < len(kappa) and is_corner[i] == is_corner[start]:
+            continue
+        if is_corner[start]:
+            n_t += 1
+            kk = kappa[start:i]
+            j = int(np.argmax(np.abs(kk)))
+            sections.append(
+                Section(f"T{n_t}", "arc", float(s[start]), float(s[i]), float(1.0 / abs(kk[j])),
+                        "left" if kk[j] > 0 else "right")
+            )
+        else:
+            n_s += 1
+            sections.append(Section(f"S{n_s}", "straight", float(s[start]), float(s[i])))
+        piece_section[start:i] = len(sections) - 1
+        start = i
+    return tuple(sections), piece_section
+
+
+def load_centreline_file(path: Path, ds_m: float = 5.0, smoothing_m: float = 0.05) -> Track:
+    """Load a centre-line CSV; a file whose name ends in ``_open.csv`` is an open run."""
+    pts = read_centreline_csv(path)
+    closed = not path.stem.endswith("_open")
+    return track_from_centreline(
+        path.stem, pts[:, :2], closed=closed, ds_m=ds_m, smoothing_m=smoothing_m,
+        source=f"centre line {path.name}", origin=str(path),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Registry of shipped tracks
+# ---------------------------------------------------------------------------
+
+TRACK_SUFFIXES = (".yaml", ".yml", ".toml", ".csv")
+
+
+def track_names() -> list[str]:
+    """Names of the shipped tracks."""
+    return sorted(p.stem for p in data_dir("tracks").iterdir() if p.suffix in TRACK_SUFFIXES)
+
+
+def load_track(name_or_path: str | Path | Track) -> Track:
+    """A shipped track by name, a file path (.yaml/.yml/.toml/.csv), or a Track passed through."""
+    if isinstance(name_or_path, Track):
+        return name_or_path
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix not in TRACK_SUFFIXES:
+        matches = [data_dir("tracks") / f"{text}{suf}" for suf in TRACK_SUFFIXES]
+        found = [m for m in matches if m.exists()]
+        if not found:
+            raise InputError(
+                f"unknown track '{text}': shipped tracks are {', '.join(track_names())}, "
+                "or give a .yaml, .toml or .csv file"
+            )
+        path = found[0]
+    if not path.exists():
+        raise InputError(f"{path}: track file not found")
+    if path.suffix == ".csv":
+        return load_centreline_file(path)
+    return load_segment_file(path)

@@ -1,0 +1,403 @@
+"""Vehicle model: validated parameters and the longitudinal/lateral envelope.
+
+The envelope is the single source of the physics. The QSS solver, the Gymnasium
+environment and the batched environment all call the same compiled scalar
+functions below (``accel_max``, ``decel_max``, ``coast_decel``,
+``corner_speed_limit``, ``gear_index``) on a packed parameter vector, so the
+physics is written exactly once.
+
+Units: SI throughout (m, s, m/s, kg, N, N·m, W). Curvature ``kappa`` is 1/radius
+in 1/m (sign ignored: turn direction does not change the point-mass envelope).
+
+Force model (per SPEC §2/§3)::
+
+    N(v)      = m g + ½ ρ ClA v²                 normal load incl. downforce  [N]
+    F_drag(v) = ½ ρ CdA v²                       aerodynamic drag             [N]
+    F_roll(v) = c_rr N(v)                        rolling resistance           [N]
+    F_lat     = m_c v² κ                         lateral demand (m_c: corner mass)
+    F_grip    = μ N  (or μN·sqrt(1 − (F_lat/μN)²) with the friction ellipse)
+    F_eng(v)  = T · G(v) · η / r_w, capped at P η / v          traction     [N]
+    a⁺(v, κ)  = (min(F_eng, F_grip if grip-limited) − F_drag − F_roll) / m
+    a⁻(v, κ)  = constant (paper) or (F_grip + F_drag + F_roll) / m
+    a_coast   = (F_drag + F_roll) / m
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from numba import njit
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from fs_lap_env._resources import data_dir
+from fs_lap_env.errors import InputError, format_pydantic_error
+
+MAX_GEARS = 12
+
+# Layout of the packed parameter vector shared by every compiled kernel.
+P_MASS = 0
+P_G = 1
+P_MU = 2
+P_Q_LIFT = 3  # ½ ρ ClA  [N s²/m²]
+P_Q_DRAG = 4  # ½ ρ CdA  [N s²/m²]
+P_C_ROLL = 5
+P_CORNER_MASS = 6
+P_WHEEL_R = 7
+P_TORQUE = 8
+P_POWER = 9  # inf when uncapped
+P_EFF = 10
+P_BRAKE_CONST = 11  # > 0: constant braking deceleration; 0: grip-limited braking
+P_TRACTION_GRIP = 12  # 1.0: traction capped by tyre grip
+P_ELLIPSE = 13  # 1.0: friction ellipse (lateral use reduces longitudinal grip)
+P_FLOOR_ZERO = 14  # 1.0: a⁺ never below 0 (the paper's max(0, ·))
+P_REV_LIMIT = 15  # 1.0: no drive above the top gear's band (rev limiter)
+P_NGEARS = 16
+P_RATIO0 = 17  # overall ratios, MAX_GEARS entries
+P_BAND0 = P_RATIO0 + MAX_GEARS  # upper speed of each gear's band [m/s]
+N_PARAMS = P_BAND0 + MAX_GEARS
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class VehicleParams(BaseModel):
+    """Parameters of the point-mass car. Validated on construction; immutable.
+
+    Every field is SI. ``gear_speed_limits_m_s`` gives each gear's upper speed
+    (the paper's bands); when omitted the bands follow from ``redline_rpm``.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = "custom"
+    description: str = ""
+    mass_kg: PositiveFloat
+    gravity_m_s2: PositiveFloat = 9.81
+    mu: Annotated[float, Field(gt=0, le=5.0, allow_inf_nan=False)]
+    cl_a_m2: NonNegFloat = Field(description="lift (downforce) coefficient × area [m²]")
+    cd_a_m2: NonNegFloat = Field(description="drag coefficient × area [m²]")
+    air_density_kg_m3: PositiveFloat = 1.2
+    rolling_coeff: Annotated[float, Field(ge=0, lt=1.0, allow_inf_nan=False)] = 0.0
+    corner_mass_kg: PositiveFloat | None = Field(
+        None, description="mass in the m/r term of the corner-speed formula (paper code: 302)"
+    )
+    wheel_radius_m: PositiveFloat
+    engine_torque_nm: PositiveFloat
+    power_cap_w: PositiveFloat | None = None
+    drivetrain_efficiency: Annotated[float, Field(gt=0, le=1.0)] = 1.0
+    gear_ratios: list[PositiveFloat] = Field(min_length=1, max_length=MAX_GEARS)
+    final_drive_ratio: PositiveFloat = 1.0
+    gear_speed_limits_m_s: list[PositiveFloat] | None = None
+    redline_rpm: PositiveFloat | None = None
+    brake_decel_m_s2: PositiveFloat | None = Field(
+        None, description="constant braking deceleration; None: grip-limited braking"
+    )
+    traction_grip_limited: bool = True
+    friction_ellipse: bool = False
+    accel_floor_zero: bool = False
+    rev_limited: bool = False
+    min_turn_radius_m: PositiveFloat = 2.5
+    sources: dict[str, str] = Field(default_factory=dict, description="where each value comes from")
+
+    @model_validator(mode="after")
+    def _check_consistency(self) -> "VehicleParams":
+        ratios = self.gear_ratios
+        if any(b >= a for a, b in zip(ratios, ratios[1:])):
+            raise ValueError("gear_ratios must decrease strictly from first to top gear")
+        bands = self.gear_speed_limits_m_s
+        if bands is not None:
+            if len(bands) not in (len(ratios), len(ratios) - 1):
+                raise ValueError(
+                    "gear_speed_limits_m_s needs one upper speed per gear "
+                    "(the top gear's may be omitted)"
+                )
+            if any(b <= a for a, b in zip(bands, bands[1:])):
+                raise ValueError("gear_speed_limits_m_s must increase strictly with gear")
+        elif self.redline_rpm is None:
+            raise ValueError("give gear_speed_limits_m_s or redline_rpm to define the shift speeds")
+        if self.rev_limited and bands is not None and len(bands) < len(ratios):
+            raise ValueError("rev_limited needs the top gear's upper speed")
+        if self.corner_mass_kg is not None and self.corner_mass_kg > 10 * self.mass_kg:
+            raise ValueError("corner_mass_kg is more than ten times mass_kg")
+        return self
+
+    # -- derived values -------------------------------------------------
+    @property
+    def corner_mass(self) -> float:
+        """Mass used in the lateral term m v²/r [kg]."""
+        return self.corner_mass_kg if self.corner_mass_kg is not None else self.mass_kg
+
+    @property
+    def overall_ratios(self) -> np.ndarray:
+        """Engine-to-wheel ratio of each gear (gearbox × final drive)."""
+        return np.asarray(self.gear_ratios) * self.final_drive_ratio
+
+    @property
+    def band_upper_speeds_m_s(self) -> np.ndarray:
+        """Upper speed of each gear's band [m/s]; the top gear's is inf unless rev-limited."""
+        n = len(self.gear_ratios)
+        if self.gear_speed_limits_m_s is not None:
+            bands = list(self.gear_speed_limits_m_s)
+        else:
+            omega = self.redline_rpm * 2.0 * math.pi / 60.0
+            bands = list(omega * self.wheel_radius_m / self.overall_ratios)
+        if len(bands) < n:
+            bands.append(math.inf)
+        return np.asarray(bands, dtype=float)
+
+    @property
+    def critical_radius_m(self) -> float:
+        """Radius above which a corner is flat out: m / (μ Cl ρ A / 2) [m] (SPEC §2)."""
+        q = 0.5 * self.air_density_kg_m3 * self.cl_a_m2 * self.mu
+        return math.inf if q == 0 else self.corner_mass / q
+
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The parameter vector read by the compiled kernels (read-only)."""
+        p = np.zeros(N_PARAMS)
+        p[P_MASS] = self.mass_kg
+        p[P_G] = self.gravity_m_s2
+        p[P_MU] = self.mu
+        p[P_Q_LIFT] = 0.5 * self.air_density_kg_m3 * self.cl_a_m2
+        p[P_Q_DRAG] = 0.5 * self.air_density_kg_m3 * self.cd_a_m2
+        p[P_C_ROLL] = self.rolling_coeff
+        p[P_CORNER_MASS] = self.corner_mass
+        p[P_WHEEL_R] = self.wheel_radius_m
+        p[P_TORQUE] = self.engine_torque_nm
+        p[P_POWER] = self.power_cap_w if self.power_cap_w is not None else math.inf
+        p[P_EFF] = self.drivetrain_efficiency
+        p[P_BRAKE_CONST] = self.brake_decel_m_s2 or 0.0
+        p[P_TRACTION_GRIP] = float(self.traction_grip_limited)
+        p[P_ELLIPSE] = float(self.friction_ellipse)
+        p[P_FLOOR_ZERO] = float(self.accel_floor_zero)
+        p[P_REV_LIMIT] = float(self.rev_limited)
+        n = len(self.gear_ratios)
+        p[P_NGEARS] = n
+        p[P_RATIO0 : P_RATIO0 + n] = self.overall_ratios
+        p[P_BAND0 : P_BAND0 + n] = self.band_upper_speeds_m_s
+        p.flags.writeable = False
+        return p
+
+    def scaled(self, **factors: float) -> "VehicleParams":
+        """A copy with fields multiplied by factors, e.g. ``scaled(mass_kg=1.05)``."""
+        update = {k: getattr(self, k) * f for k, f in factors.items()}
+        return VehicleParams(**{**self.model_dump(), **update})
+
+    # -- vectorised convenience wrappers (NumPy arrays in, arrays out) ---
+    def accel_max(self, v: Any, kappa: Any = 0.0) -> np.ndarray:
+        """Full-throttle acceleration a⁺(v, κ) [m/s²]."""
+        return _vectorise(accel_max, v, kappa, self.packed)
+
+    def decel_max(self, v: Any, kappa: Any = 0.0) -> np.ndarray:
+        """Full-brake deceleration a⁻(v, κ), a positive number [m/s²]."""
+        return _vectorise(decel_max, v, kappa, self.packed)
+
+    def coast_decel(self, v: Any) -> np.ndarray:
+        """Coasting deceleration (drag + rolling), a positive number [m/s²]."""
+        return _vectorise(lambda vv, _k, p: coast_decel(vv, p), v, 0.0, self.packed)
+
+    def corner_speed_limit(self, kappa: Any) -> np.ndarray:
+        """Corner speed cap v_lim(κ) [m/s]; inf where the corner is flat out."""
+        k = np.abs(np.asarray(kappa, dtype=float))
+        return np.vectorize(lambda kk: corner_speed_limit(kk, self.packed), otypes=[float])(k)
+
+    def gear(self, v: Any) -> np.ndarray:
+        """Gear number (1-based) engaged at speed v [m/s]."""
+        return _vectorise(lambda vv, _k, p: gear_index(vv, p) + 1, v, 0.0, self.packed).astype(int)
+
+    def top_speed(self, kappa: float = 0.0) -> float:
+        """Speed where full throttle no longer accelerates (capped by v_lim) [m/s]."""
+        return float(_top_speed(abs(kappa), self.packed))
+
+
+def _vectorise(fn, v, kappa, packed):
+    v = np.asarray(v, dtype=float)
+    k = np.abs(np.asarray(kappa, dtype=float))
+    return np.vectorize(lambda vv, kk: fn(vv, kk, packed), otypes=[float])(v, k)
+
+
+# ---------------------------------------------------------------------------
+# Compiled scalar envelope: the single implementation of the physics.
+# ---------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def gear_index(v: float, p: np.ndarray) -> int:
+    """0-based gear engaged at speed v: the first gear whose band reaches v."""
+    n = int(p[P_NGEARS])
+    for i in range(n - 1):
+        if v <= p[P_BAND0 + i]:
+            return i
+    return n - 1
+
+
+@njit(cache=True, inline="always")
+def normal_force(v: float, p: np.ndarray) -> float:
+    """Normal load m g + ½ρClA v² [N]."""
+    return p[P_MASS] * p[P_G] + p[P_Q_LIFT] * v * v
+
+
+@njit(cache=True, inline="always")
+def resistance_force(v: float, p: np.ndarray) -> float:
+    """Drag plus rolling resistance [N]."""
+    return p[P_Q_DRAG] * v * v + p[P_C_ROLL] * normal_force(v, p)
+
+
+@njit(cache=True, inline="always")
+def engine_force(v: float, p: np.ndarray) -> float:
+    """Tractive force at the wheels on full throttle [N] (no grip cap)."""
+    n = int(p[P_NGEARS])
+    i = gear_index(v, p)
+    if p[P_REV_LIMIT] > 0.5 and v > p[P_BAND0 + n - 1]:
+        return 0.0
+    f = p[P_TORQUE] * p[P_RATIO0 + i] * p[P_EFF] / p[P_WHEEL_R]
+    power = p[P_POWER] * p[P_EFF]
+    if v > 0.0 and f * v > power:
+        f = power / v
+    return f
+
+
+@njit(cache=True, inline="always")
+def longitudinal_grip(v: float, kappa: float, p: np.ndarray) -> float:
+    """Longitudinal tyre force available [N], reduced by lateral use with the ellipse."""
+    grip = p[P_MU] * normal_force(v, p)
+    if p[P_ELLIPSE] > 0.5:
+        lat = p[P_CORNER_MASS] * v * v * abs(kappa)
+        if lat >= grip:
+            return 0.0
+        return math.sqrt(grip * grip - lat * lat)
+    return grip
+
+
+@njit(cache=True, inline="always")
+def accel_max(v: float, kappa: float, p: np.ndarray) -> float:
+    """Full-throttle acceleration a⁺(v, κ) [m/s²] (may be < 0 above top speed)."""
+    f = engine_force(v, p)
+    if p[P_TRACTION_GRIP] > 0.5:
+        g = longitudinal_grip(v, kappa, p)
+        if g < f:
+            f = g
+    a = (f - resistance_force(v, p)) / p[P_MASS]
+    if p[P_FLOOR_ZERO] > 0.5 and a < 0.0:
+        a = 0.0
+    return a
+
+
+@njit(cache=True, inline="always")
+def decel_max(v: float, kappa: float, p: np.ndarray) -> float:
+    """Full-brake deceleration a⁻(v, κ) > 0 [m/s²]."""
+    if p[P_BRAKE_CONST] > 0.0:
+        return p[P_BRAKE_CONST]
+    return (longitudinal_grip(v, kappa, p) + resistance_force(v, p)) / p[P_MASS]
+
+
+@njit(cache=True, inline="always")
+def coast_decel(v: float, p: np.ndarray) -> float:
+    """Deceleration with the pedal at 0 (drag + rolling; no engine braking) [m/s²]."""
+    return resistance_force(v, p) / p[P_MASS]
+
+
+@njit(cache=True, inline="always")
+def pedal_accel(pedal: float, v: float, kappa: float, p: np.ndarray) -> float:
+    """Acceleration for a pedal in [−1, 1] [m/s²].
+
+    Linear between the envelope points: +1 → a⁺(v, κ), 0 → −a_coast(v),
+    −1 → −a⁻(v, κ). With the paper's floor the coast is never above a⁺.
+    """
+    c = -coast_decel(v, p)
+    if pedal >= 0.0:
+        return c + pedal * (accel_max(v, kappa, p) - c)
+    return c + (-pedal) * (-decel_max(v, kappa, p) - c)
+
+
+@njit(cache=True)
+def corner_speed_limit(kappa: float, p: np.ndarray) -> float:
+    """Corner speed cap v_lim(κ) [m/s]; inf where the corner is flat out.
+
+    Without the ellipse (paper): m_c v² κ = μ (m g + ½ρClA v²), i.e.
+    v = sqrt(μ m g / (m_c κ − μ ½ρClA)). With the ellipse the cap is the speed
+    the car can hold: lateral demand plus the drag and rolling force needed to
+    hold speed fill the friction circle μ N.
+    """
+    k = abs(kappa)
+    if k == 0.0:
+        return math.inf
+    m, g, mu, q = p[P_MASS], p[P_G], p[P_MU], p[P_Q_LIFT]
+    mc = p[P_CORNER_MASS]
+    if p[P_ELLIPSE] < 0.5:
+        den = mc * k - mu * q
+        if den <= 0.0:
+            return math.inf
+        return math.sqrt(mu * m * g / den)
+    a1 = p[P_Q_DRAG] + p[P_C_ROLL] * q
+    b1 = p[P_C_ROLL] * m * g
+    qa = mc * mc * k * k + a1 * a1 - mu * mu * q * q
+    qb = 2.0 * (a1 * b1 - mu * mu * q * m * g)
+    qc = b1 * b1 - mu * mu * m * m * g * g
+    if qa <= 0.0:
+        return math.inf
+    disc = qb * qb - 4.0 * qa * qc
+    w = (-qb + math.sqrt(disc)) / (2.0 * qa)
+    return math.sqrt(w)
+
+
+@njit(cache=True)
+def _top_speed(kappa: float, p: np.ndarray) -> float:
+    cap = corner_speed_limit(kappa, p)
+    lo, hi = 0.0, 200.0
+    if cap < hi:
+        hi = cap
+    if accel_max(hi, kappa, p) > 0.0:
+        return hi
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if accel_max(mid, kappa, p) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+# ---------------------------------------------------------------------------
+# Presets and files
+# ---------------------------------------------------------------------------
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped vehicle presets."""
+    return sorted(p.stem for p in data_dir("presets").glob("*.yaml"))
+
+
+def load_vehicle(name_or_path: str | Path | VehicleParams) -> VehicleParams:
+    """A preset by name, a YAML file path, or a VehicleParams passed through."""
+    if isinstance(name_or_path, VehicleParams):
+        return name_or_path
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith((".yaml", ".yml")) or path.exists()):
+        path = data_dir("presets") / f"{text}.yaml"
+        if not path.exists():
+            raise InputError(
+                f"unknown vehicle '{text}': presets are {', '.join(preset_names())}, "
+                "or give a .yaml file"
+            )
+    if not path.exists():
+        raise InputError(f"{path}: vehicle file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f"line {mark.line + 1}" if mark else None
+        raise InputError(f"{path}: not valid YAML" + (f" ({line})" if line else "")) from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping of vehicle fields")
+    data.setdefault("name", path.stem)
+    try:
+        return VehicleParams(**data)
+    except ValidationError as exc:
+        raise InputError(format_pydantic_error(exc, str(path))) from None
