@@ -276,8 +276,9 @@ class QSSResult:
         """Braking zones (SPEC §7): where the backward (braking) pass sets a falling speed."""
         v, fwd = self.v_m_s, self.v_forward_m_s
         n = len(v) - 1
-        # An interval brakes where the speed falls to a node held below the full-throttle curve.
-        braking = (v[1:] < v[:-1] - 1e-9) & (v[1:] < fwd[1:] - 1e-9)
+        # An interval brakes where the speed falls and an end is held below the full-throttle curve.
+        falling = v[1:] < v[:-1] - 1e-9
+        braking = falling & ((v[1:] < fwd[1:] - 1e-9) | (v[:-1] < fwd[:-1] - 1e-9))
         if not braking.any():
             return []
         idx = np.flatnonzero(braking)
