@@ -11,3 +11,7 @@ __all__ = [
     "InputError", "QSSResult", "Track", "VehicleParams", "batch_lap_times", "lap_time",
     "load_track", "load_vehicle", "preset_names", "solve_qss", "track_names",
 ]
+
+from fs_lap_env.registration import register_envs as _register_envs
+
+_register_envs()

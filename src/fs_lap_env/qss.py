@@ -29,6 +29,7 @@ from fs_lap_env.errors import InputError
 from fs_lap_env.track import Track, load_track
 from fs_lap_env.vehicle import (
     VehicleParams,
+    _top_speed,
     accel_max,
     corner_speed_limit,
     decel_max,
@@ -63,8 +64,13 @@ def _heun(w: float, kappa: float, ds: float, p: np.ndarray, braking: bool) -> fl
 
 
 @njit(cache=True)
-def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd):
-    """Forward and backward passes into out_w (nodes) and out_fwd (forward-only speeds²)."""
+def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd, out_brake):
+    """Forward and backward passes: speeds² at nodes into out_w = min(out_fwd, out_brake).
+
+    out_fwd: full throttle from the start, clipped by the caps; out_brake: the braking
+    envelope (full brake backwards from the caps), the fastest speed from which every
+    cap ahead can still be met.
+    """
     n = ds.shape[0]
     node_cap2 = np.empty(n + 1)
     for j in range(1, n):
@@ -89,13 +95,15 @@ def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd):
             if w > c:
                 w = c
             out_fwd[i + 1] = w
-        w = out_fwd[n]
-        out_w[n] = w
+        w = node_cap2[n]
+        out_brake[n] = w
         for i in range(n - 1, -1, -1):
             w = _heun(w, kappa[i], ds[i], p, True)
-            if w > out_fwd[i]:
-                w = out_fwd[i]
-            out_w[i] = w
+            if w > node_cap2[i]:
+                w = node_cap2[i]
+            out_brake[i] = w
+        for j in range(n + 1):
+            out_w[j] = min(out_fwd[j], out_brake[j])
         return
 
     # Periodic lap: start both passes at the lowest node cap.
@@ -104,8 +112,18 @@ def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd):
         if node_cap2[j] < node_cap2[k0]:
             k0 = j
     w0 = node_cap2[k0]
-    if not math.isfinite(w0):
-        w0 = 0.0
+    # The lap cannot start faster than the car can drive anywhere on the track: where the
+    # lowest cap is above the top speed (or there is no cap), start from the top speed.
+    # Without this a model with a⁺ floored at 0 (the paper's) would "hold" any cap speed.
+    vt = max(_top_speed(abs(kappa[k0 % n]), p), _top_speed(abs(kappa[(k0 - 1) % n]), p))
+    if not w0 <= vt * vt:
+        for i in range(n):
+            if i == 0 or piece[i] != piece[i - 1]:
+                t = _top_speed(abs(kappa[i]), p)
+                if t > vt:
+                    vt = t
+        if vt * vt < w0:
+            w0 = vt * vt
     for _lap in range(1000):
         w = w0
         out_fwd[k0] = w
@@ -120,15 +138,17 @@ def _passes(cap2_piece, piece, kappa, ds, p, closed, standing, out_w, out_fwd):
             break
         w0 = w
     out_fwd[n] = out_fwd[0]
-    w = out_fwd[k0]
-    out_w[k0] = w
+    w = node_cap2[k0] if math.isfinite(node_cap2[k0]) else out_fwd[k0]
+    out_brake[k0] = w
     for m in range(n):
         i = (k0 - 1 - m) % n
         w = _heun(w, kappa[i], ds[i], p, True)
-        if w > out_fwd[i]:
-            w = out_fwd[i]
-        out_w[i] = w
-    out_w[n] = out_w[0]
+        if w > node_cap2[i]:
+            w = node_cap2[i]
+        out_brake[i] = w
+    out_brake[n] = out_brake[0]
+    for j in range(n + 1):
+        out_w[j] = min(out_fwd[j], out_brake[j])
 
 
 @njit(cache=True)
@@ -149,8 +169,9 @@ def _lap_time_kernel(piece_kappa, piece, kappa, ds, p, closed, standing):
     n = ds.shape[0]
     w = np.empty(n + 1)
     fwd = np.empty(n + 1)
+    brake = np.empty(n + 1)
     t = np.empty(n + 1)
-    _passes(cap2, piece, kappa, ds, p, closed, standing, w, fwd)
+    _passes(cap2, piece, kappa, ds, p, closed, standing, w, fwd, brake)
     return _times(w, ds, t)
 
 
@@ -214,7 +235,7 @@ class QSSResult:
 
     def __init__(self, track: Track, vehicle: VehicleParams, start: str, ds_m: float,
                  s: np.ndarray, piece: np.ndarray, kappa: np.ndarray, w: np.ndarray,
-                 w_fwd: np.ndarray, t: np.ndarray, caps: np.ndarray):
+                 w_fwd: np.ndarray, w_brake: np.ndarray, t: np.ndarray, caps: np.ndarray):
         self.track = track
         self.vehicle = vehicle
         self.start = start
@@ -224,6 +245,7 @@ class QSSResult:
         self.kappa = kappa
         self.v_m_s = np.sqrt(w)
         self.v_forward_m_s = np.sqrt(w_fwd)
+        self.v_brake_envelope_m_s = np.sqrt(w_brake)
         self.t_s = t
         self.piece_caps_m_s = caps
         self.lap_time_s = float(t[-1])
@@ -380,12 +402,13 @@ def solve_qss(
     caps = piece_caps(track.piece_kappa, p)
     w = np.empty(len(s))
     fwd = np.empty(len(s))
+    brake = np.empty(len(s))
     t = np.empty(len(s))
-    _passes(caps**2, piece, kappa, ds, p, track.closed, start == "standing", w, fwd)
+    _passes(caps**2, piece, kappa, ds, p, track.closed, start == "standing", w, fwd, brake)
     lap = _times(w, ds, t)
     if not math.isfinite(lap):
         raise InputError(f"{vehicle.name} cannot move from rest on {track.name} (no traction at 0 m/s)")
-    return QSSResult(track, vehicle, start, resolution_m, s, piece, kappa, w, fwd, t, caps)
+    return QSSResult(track, vehicle, start, resolution_m, s, piece, kappa, w, fwd, brake, t, caps)
 
 
 def lap_time(track: Track | str, vehicle: VehicleParams | str,

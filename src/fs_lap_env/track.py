@@ -200,6 +200,8 @@ def track_from_segments(
     """Build a track from straights and arcs (dicts as in the file format, or SegmentSpec)."""
     specs: list[SegmentSpec] = []
     where = origin or name
+    if not isinstance(segments, (list, tuple)) or not segments:
+        raise InputError(f"{where}: field 'segments': expected a non-empty list of segments")
     for i, raw in enumerate(segments, start=1):
         if isinstance(raw, SegmentSpec):
             specs.append(raw)
@@ -208,7 +210,7 @@ def track_from_segments(
             raise InputError(f"{where}: segment {i}: expected a mapping, got {raw!r}")
         label = f"segment {i}" + (f" ({raw['name']})" if isinstance(raw.get("name"), str) else "")
         try:
-            specs.append(SegmentSpec(**raw))
+            specs.append(SegmentSpec.model_validate(raw))
         except ValidationError as exc:
             raise InputError(format_pydantic_error(exc, where, label)) from None
     s = [0.0]
@@ -224,6 +226,13 @@ def track_from_segments(
         seen.add(label)
         start = s[-1]
         s.append(start + sp.length_m)
+        if not (math.isfinite(s[-1]) and s[-1] > start):
+            raise InputError(
+                f"{where}: segment {i + 1} ({label}): field 'length_m': {sp.length_m} m "
+                f"cannot follow {start} m of track (lap length not finite or not increasing)"
+            )
+        if sp.type == "arc" and not math.isfinite(1.0 / sp.radius_m):
+            raise InputError(f"{where}: segment {i + 1} ({label}): field 'radius_m': {sp.radius_m} is too small")
         if sp.type == "straight":
             kappa.append(0.0)
             sections.append(Section(label, "straight", start, s[-1]))
@@ -253,6 +262,8 @@ def _read_mapping(path: Path) -> dict:
         text = path.read_text()
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: cannot read as UTF-8 text (binary file?)") from None
     try:
         data = tomllib.loads(text) if path.suffix == ".toml" else yaml.safe_load(text)
     except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
@@ -269,7 +280,7 @@ def load_segment_file(path: Path) -> Track:
     data = _read_mapping(path)
     data.setdefault("name", path.stem)
     try:
-        header = TrackHeader(**data)
+        header = TrackHeader.model_validate(data)
     except ValidationError as exc:
         raise InputError(format_pydantic_error(exc, str(path))) from None
     return track_from_segments(
@@ -288,6 +299,7 @@ def load_segment_file(path: Path) -> Track:
 # ---------------------------------------------------------------------------
 
 CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+MIN_CENTRELINE_POINTS = 6  # the quintic smoothing spline needs more points than its degree
 STRAIGHT_CURVATURE = 1.0 / 200.0  # |κ| below this counts as straight when naming sections [1/m]
 
 
@@ -299,14 +311,20 @@ def read_centreline_csv(path: Path) -> np.ndarray:
         raise InputError(f"{path}: cannot read as text ({exc})") from None
     rows: list[list[float]] = []
     ncols = None
+    seen_header = False
     for lineno, line in enumerate(lines, start=1):
         text = line.strip()
         if not text:
             continue
+        comment = text.startswith("#")
         cells = [c.strip() for c in next(csv.reader([text.lstrip("#")]))]
-        if text.startswith("#") or not rows and not _is_number(cells[0]):
+        if comment or not rows and not seen_header and not _is_number(cells[0]):
             header = [c for c in cells if c]
-            if header and not rows and ncols is None:
+            # Only one header line; a '#' line is the header only if it names a known
+            # column (e.g. "# x_m,y_m,w_tr_right_m,w_tr_left_m"), other comments are ignored.
+            is_header = bool(header) and (not comment or any(c in CSV_COLUMNS for c in header))
+            if is_header and not rows and not seen_header:
+                seen_header = True
                 unknown = [c for c in header if c not in CSV_COLUMNS]
                 if unknown:
                     raise InputError(
@@ -335,8 +353,10 @@ def read_centreline_csv(path: Path) -> np.ndarray:
                 raise InputError(f"{path}, row {lineno}: field '{col}': width {value} is negative")
             values.append(value)
         rows.append(values)
-    if len(rows) < 4:
-        raise InputError(f"{path}: a centre line needs at least 4 points, got {len(rows)}")
+    if len(rows) < MIN_CENTRELINE_POINTS:
+        raise InputError(
+            f"{path}: a centre line needs at least {MIN_CENTRELINE_POINTS} points, got {len(rows)}"
+        )
     pts = np.asarray(rows)
     step = np.hypot(*np.diff(pts[:, :2], axis=0).T)
     if np.any(step == 0):
@@ -373,16 +393,30 @@ def track_from_centreline(
     """
     from scipy.interpolate import splev, splprep
 
-    xy = np.asarray(xy_m, dtype=float)[:, :2]
-    if closed and np.hypot(*(xy[0] - xy[-1])) < 1e-9:
+    where = origin or name
+    xy = np.asarray(xy_m, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] < 2 or not np.all(np.isfinite(xy[:, :2])):
+        raise InputError(f"{where}: centre line must be an (n, 2) array of finite x, y [m]")
+    xy = xy[:, :2]
+    if closed and len(xy) > 1 and np.hypot(*(xy[0] - xy[-1])) < 1e-9:
         xy = xy[:-1]
+    if len(xy) < MIN_CENTRELINE_POINTS:
+        raise InputError(
+            f"{where}: a centre line needs at least {MIN_CENTRELINE_POINTS} distinct points, got {len(xy)}"
+        )
     if closed:
         xy = np.vstack([xy, xy[:1]])
     chord = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+    if np.any(np.diff(chord) <= 0):
+        i = int(np.argmax(np.diff(chord) <= 0))
+        raise InputError(f"{where}: points {i + 1} and {i + 2} coincide (zero-length step)")
     n = len(xy)
-    tck, _ = splprep(
-        [xy[:, 0], xy[:, 1]], u=chord, s=n * smoothing_m**2, per=1 if closed else 0, k=5
-    )
+    try:
+        tck, _ = splprep(
+            [xy[:, 0], xy[:, 1]], u=chord, s=n * smoothing_m**2, per=1 if closed else 0, k=5
+        )
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"{where}: cannot fit a smoothing spline to the centre line ({exc})") from None
     # Arc length by dense quadrature of the spline speed, then resample uniformly in s.
     dense = np.linspace(chord[0], chord[-1], 20 * n + 1)
     dx, dy = splev(dense, tck, der=1)

@@ -390,6 +390,10 @@ def load_vehicle(name_or_path: str | Path | VehicleParams) -> VehicleParams:
         raise InputError(f"{path}: vehicle file not found")
     try:
         data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: cannot read as UTF-8 text (binary file?)") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f"line {mark.line + 1}" if mark else None
@@ -398,6 +402,6 @@ def load_vehicle(name_or_path: str | Path | VehicleParams) -> VehicleParams:
         raise InputError(f"{path}: expected a mapping of vehicle fields")
     data.setdefault("name", path.stem)
     try:
-        return VehicleParams(**data)
+        return VehicleParams.model_validate(data)
     except ValidationError as exc:
         raise InputError(format_pydantic_error(exc, str(path))) from None

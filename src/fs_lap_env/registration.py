@@ -1,0 +1,24 @@
+"""Gymnasium registration of the FSLap environments.
+
+After ``import fs_lap_env`` (or with ``gymnasium.make("fs_lap_env:FSLap-v0")``, which
+imports this package first) the ids below work with ``gymnasium.make`` and
+``gymnasium.make_vec``. Episode length is bounded by the env itself
+(``time_limit_factor`` × the QSS lap time), so no ``max_episode_steps`` is set here.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+ENV_IDS = ("FSLap-v0", "FSLapDiscrete-v0")
+
+
+def register_envs() -> None:
+    if "FSLap-v0" not in gym.registry:
+        gym.register(
+            id="FSLap-v0",
+            entry_point="fs_lap_env.env:FSLapEnv",
+            vector_entry_point="fs_lap_env.vector_env:FSLapVectorEnv",
+        )
+    if "FSLapDiscrete-v0" not in gym.registry:
+        gym.register(id="FSLapDiscrete-v0", entry_point="fs_lap_env.env:FSLapDiscreteEnv")
