@@ -1,6 +1,12 @@
 """fs-lap-env: exact QSS lap-time simulation and a Gymnasium lap environment for Formula Student."""
 
-from fs_lap_env.errors import InputError
+import os as _os
+
+# Numba's OpenMP threads spin while waiting by default; on a small shared machine the
+# spinning steals the cores the other threads need (17x slower measured on 2 cores).
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from fs_lap_env.errors import InputError  # noqa: E402
 from fs_lap_env.qss import QSSResult, batch_lap_times, lap_time, solve_qss
 from fs_lap_env.track import Track, load_track, track_names
 from fs_lap_env.vehicle import VehicleParams, load_vehicle, preset_names

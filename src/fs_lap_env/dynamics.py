@@ -5,9 +5,10 @@ the single env calls it with one car, the vector env with all of them, so the
 physics exists once. Accelerations come from ``vehicle.pedal_accel``, the same
 envelope the QSS solver integrates.
 
-Per sub-step of length h the acceleration a = pedal_accel(pedal, v, κ) is held
-constant (κ of the piece at the sub-step's start), so v and s follow exact
-constant-acceleration kinematics; the car stops at v = 0 rather than reversing.
+Per sub-step of length h the acceleration is the midpoint value
+a = pedal_accel(pedal, v + ½ h a(v), κ) (second order; κ of the piece at the
+sub-step's start), held constant so v and s follow exact constant-acceleration
+kinematics; the car stops at v = 0 rather than reversing.
 The overspeed check covers the whole distance of every sub-step: on each piece
 the sub-step overlaps, the speed is monotone, so its maximum is at one end of
 the overlap, and that is compared with the piece's cap. Beyond the cap the
@@ -31,7 +32,7 @@ ST_TRAV = 1  # distance travelled since the episode start [m]
 ST_V = 2  # speed [m/s]
 ST_T = 3  # episode time [s]
 ST_PIECE = 4  # index of the piece containing ST_POS
-ST_QT0 = 5  # QSS time of the start position, unwrapped [s]
+ST_QT = 5  # QSS time to reach the current position from the start line, unwrapped [s]
 ST_START = 6  # start position [m]
 ST_FINISH = 7  # distance to travel to the finish [m]
 N_STATE = 8
@@ -69,22 +70,26 @@ N_BASE_OBS = 5  # v, cap here, margin, braking need, gear
 
 
 @njit(cache=True, inline="always")
-def _qss_time(x_abs, qss_s, qss_t, closed, length, lap):
-    """QSS time to reach unwrapped distance x_abs from the start line [s]."""
-    if closed:
-        laps = math.floor(x_abs / length)
-        x = x_abs - laps * length
-        base = laps * lap
-    else:
-        x = min(max(x_abs, 0.0), length)
-        base = 0.0
-    i = np.searchsorted(qss_s, x) - 1
-    if i < 0:
-        i = 0
-    if i >= qss_s.shape[0] - 1:
-        i = qss_s.shape[0] - 2
-    f = (x - qss_s[i]) / (qss_s[i + 1] - qss_s[i])
-    return base + qss_t[i] + f * (qss_t[i + 1] - qss_t[i])
+def _qss_time(pos, piece, laps, qss_t, piece_grid, lap):
+    """QSS time to reach position ``pos`` in piece ``piece`` on lap ``laps`` (0-based) [s].
+
+    ``piece_grid[j] = (first node, node count, spacing)`` of piece j on the QSS grid, so the
+    look-up is O(1); time is linear between grid nodes.
+    """
+    first = piece_grid[piece, 0]
+    count = piece_grid[piece, 1]
+    h = piece_grid[piece, 2]
+    x = (pos - piece_grid[piece, 3]) / h
+    if x < 0.0:
+        x = 0.0
+    if x > count:
+        x = count
+    m = int(x)
+    if m >= int(count):
+        m = int(count) - 1
+    f = x - m
+    n0 = int(first) + m
+    return laps * lap + qss_t[n0] + f * (qss_t[n0 + 1] - qss_t[n0])
 
 
 @njit(cache=True, inline="always")
@@ -98,21 +103,24 @@ def _interp_grid(x, grid_s, grid_v):
     return grid_v[i] + f * (grid_v[i + 1] - grid_v[i])
 
 
-@njit(cache=True)
-def advance_car(state, pedal, cfg, piece_s, piece_kappa, piece_cap, p, out):
-    """Advance one car (state row, modified in place) by one control step of cfg[CF_DT]."""
+@njit(cache=True, inline="always")
+def advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs):
+    """Advance car ``b`` (row of ``states``, modified in place) by one control step of cfg[CF_DT].
+
+    Rows are indexed, not sliced, so the parallel kernel shares no array views.
+    """
     dt = cfg[CF_DT]
     nsub = int(cfg[CF_NSUB])
     h = dt / nsub
     closed = cfg[CF_CLOSED] > 0.5
     length = cfg[CF_LENGTH]
-    finish = state[ST_FINISH]
+    finish = states[b, ST_FINISH]
     tol = cfg[CF_TOL]
     npieces = piece_kappa.shape[0]
-    pos = state[ST_POS]
-    trav = state[ST_TRAV]
-    v = state[ST_V]
-    i = int(state[ST_PIECE])
+    pos = states[b, ST_POS]
+    trav = states[b, ST_TRAV]
+    v = states[b, ST_V]
+    i = int(states[b, ST_PIECE])
     excess = 0.0
     excess_rel = 0.0
     elapsed = 0.0
@@ -120,11 +128,15 @@ def advance_car(state, pedal, cfg, piece_s, piece_kappa, piece_cap, p, out):
     crashed = 0.0
     dist = 0.0
     for _k in range(nsub):
-        a = pedal_accel(pedal, v, piece_kappa[i], p)
+        kap = piece_kappa[i]
+        a = pedal_accel(pedal, v, kap, p)
         if v <= 0.0 and a <= 0.0:
             v = 0.0
             elapsed += h
             continue
+        # Midpoint rule: the acceleration at the half-step speed, held over the sub-step.
+        v_half = v + 0.5 * a * h
+        a = pedal_accel(pedal, v_half if v_half > 0.0 else 0.0, kap, p)
         hh = h
         v1 = v + a * hh
         if v1 < 0.0:
@@ -190,56 +202,64 @@ def advance_car(state, pedal, cfg, piece_s, piece_kappa, piece_cap, p, out):
             break
         if finished > 0.5:
             break
-    state[ST_POS] = pos
-    state[ST_TRAV] = trav
-    state[ST_V] = v
-    state[ST_T] += elapsed
-    state[ST_PIECE] = i
-    out[OUT_EXCESS] = excess
-    out[OUT_EXCESS_REL] = excess_rel
-    out[OUT_FINISHED] = finished
-    out[OUT_CRASHED] = crashed
-    out[OUT_DT] = elapsed
-    out[OUT_DS] = dist
+    states[b, ST_POS] = pos
+    states[b, ST_TRAV] = trav
+    states[b, ST_V] = v
+    states[b, ST_T] += elapsed
+    states[b, ST_PIECE] = i
+    outs[b, OUT_EXCESS] = excess
+    outs[b, OUT_EXCESS_REL] = excess_rel
+    outs[b, OUT_FINISHED] = finished
+    outs[b, OUT_CRASHED] = crashed
+    outs[b, OUT_DT] = elapsed
+    outs[b, OUT_DS] = dist
 
 
-@njit(cache=True)
-def observe_car(state, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs):
-    """Write one car's observation vector (float32) into ``obs``.
+@njit(cache=True, inline="always")
+def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
+                scratch):
+    """Write car ``b``'s observation vector (float32) into row ``b`` of ``obs``.
 
     Layout: [v, cap here, cap − v, braking need, gear, preview caps…, (lap fraction), (QSS v)],
-    speeds divided by cfg[CF_VSCALE].
+    speeds divided by cfg[CF_VSCALE]. One walk over the pieces ahead, merged with the
+    preview intervals (each piece updates only the intervals it overlaps).
     """
     vs = cfg[CF_VSCALE]
     closed = cfg[CF_CLOSED] > 0.5
     length = cfg[CF_LENGTH]
     npieces = piece_kappa.shape[0]
-    pos = state[ST_POS]
-    v = state[ST_V]
-    i = int(state[ST_PIECE])
+    pos = states[b, ST_POS]
+    v = states[b, ST_V]
+    i = int(states[b, ST_PIECE])
     cap_here = piece_cap[i]
     capc = CAP_CLIP * vs
     nprev = preview_m.shape[0]
     dmax = preview_m[nprev - 1]
-    mins = np.full(nprev, np.inf)
+    mins = scratch[b]
+    for k in range(nprev):
+        mins[k] = capc
     need = 0.0
-    brake = decel_max(v, piece_kappa[i], p)
+    inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
     j = i
     offset = 0.0
+    k0 = 0  # first preview interval not yet wholly behind the current piece's start
     while True:
         start_rel = piece_s[j] + offset - pos
-        end_rel = piece_s[j + 1] + offset - pos
         if start_rel > dmax:
             break
+        end_rel = piece_s[j + 1] + offset - pos
         cap = piece_cap[j]
-        lo = 0.0
-        for k in range(nprev):
-            hi = preview_m[k]
-            if start_rel < hi and end_rel > lo and cap < mins[k]:
+        while k0 < nprev and preview_m[k0] <= start_rel:
+            k0 += 1
+        k = k0
+        while k < nprev:
+            if cap < mins[k]:
                 mins[k] = cap
-            lo = hi
+            if preview_m[k] >= end_rel:
+                break
+            k += 1
         if start_rel > 0.0 and v > cap:
-            nd = (v * v - cap * cap) / (2.0 * start_rel * brake)
+            nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
             if nd > need:
                 need = nd
         j += 1
@@ -248,72 +268,100 @@ def observe_car(state, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s
                 break
             j = 0
             offset += length
-    obs[0] = v / vs
-    obs[1] = min(cap_here, capc) / vs
-    obs[2] = (min(cap_here, capc) - v) / vs
-    obs[3] = min(need, NEED_CLIP)
-    obs[4] = (gear_index(v, p) + 1.0) / p[P_NGEARS]
+    inv_vs = 1.0 / vs
     for k in range(nprev):
-        obs[N_BASE_OBS + k] = min(mins[k], capc) / vs
+        obs[b, N_BASE_OBS + k] = mins[k] * inv_vs
+    obs[b, 0] = v * inv_vs
+    obs[b, 1] = min(cap_here, capc) * inv_vs
+    obs[b, 2] = (min(cap_here, capc) - v) * inv_vs
+    obs[b, 3] = min(need, NEED_CLIP)
+    obs[b, 4] = (gear_index(v, p) + 1.0) / p[P_NGEARS]
     m = N_BASE_OBS + nprev
     if cfg[CF_LAPFRAC] > 0.5:
-        obs[m] = pos / length
+        obs[b, m] = pos / length
         m += 1
     if cfg[CF_PRIV] > 0.5:
-        obs[m] = _interp_grid(pos, qss_s, qss_v) / vs
+        obs[b, m] = _interp_grid(pos, qss_s, qss_v) / vs
 
 
-def _step_cars(states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              preview_m, outs, rewards, obs):
+@njit(cache=True, inline="always")
+def _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+              piece_grid, preview_m, outs, rewards, obs, scratch):
+    """One car of ``step_cars``: advance, reward, observe."""
+    length = cfg[CF_LENGTH]
+    lap = cfg[CF_QSS_LAP]
+    advance_car(states, b, pedals[b], cfg, piece_s, piece_kappa, piece_cap, p, outs)
+    if cfg[CF_PROGRESS_QSS] > 0.5:
+        x_abs = states[b, ST_START] + states[b, ST_TRAV]
+        laps = math.floor((x_abs - states[b, ST_POS]) / length + 0.5)
+        qt = _qss_time(states[b, ST_POS], int(states[b, ST_PIECE]), laps, qss_t, piece_grid, lap)
+        dq = qt - states[b, ST_QT]
+        states[b, ST_QT] = qt
+    else:
+        dq = outs[b, OUT_DS] * lap / length
+    outs[b, OUT_DQSS] = dq
+    rewards[b] = (dq - outs[b, OUT_DT] - cfg[CF_W_OVER] * outs[b, OUT_EXCESS]
+                  - cfg[CF_CRASH] * outs[b, OUT_CRASHED])
+    observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
+                scratch)
+
+
+@njit(cache=True)
+def step_cars(states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+              piece_grid, preview_m, outs, rewards, obs):
     """Advance every car one step; fill outputs, rewards [s] and observations.
 
     Reward per step (seconds): ΔT_qss − Δt − w_over · excess − crash_penalty · crashed,
     where ΔT_qss is the QSS time for the distance covered (or that distance × T_qss / L).
     """
-    closed = cfg[CF_CLOSED] > 0.5
-    length = cfg[CF_LENGTH]
-    lap = cfg[CF_QSS_LAP]
+    scratch = np.empty((states.shape[0], preview_m.shape[0]))
+    for b in range(states.shape[0]):
+        _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                  piece_grid, preview_m, outs, rewards, obs, scratch)
+
+
+@njit(cache=True, parallel=True)
+def step_cars_parallel(states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                       piece_grid, preview_m, outs, rewards, obs):
+    """``step_cars`` with the cars spread over the CPU cores."""
+    scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in prange(states.shape[0]):
-        st = states[b]
-        out = outs[b]
-        x_before = st[ST_START] + st[ST_TRAV]
-        advance_car(st, pedals[b], cfg, piece_s, piece_kappa, piece_cap, p, out)
-        x_after = st[ST_START] + st[ST_TRAV]
-        if cfg[CF_PROGRESS_QSS] > 0.5:
-            dq = (_qss_time(x_after, qss_s, qss_t, closed, length, lap)
-                  - _qss_time(x_before, qss_s, qss_t, closed, length, lap))
-        else:
-            dq = out[OUT_DS] * lap / length
-        out[OUT_DQSS] = dq
-        rewards[b] = dq - out[OUT_DT] - cfg[CF_W_OVER] * out[OUT_EXCESS] - cfg[CF_CRASH] * out[OUT_CRASHED]
-        observe_car(st, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs[b])
+        _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                  piece_grid, preview_m, outs, rewards, obs, scratch)
 
 
-step_cars = njit(cache=True)(_step_cars)
-step_cars_parallel = njit(cache=True, parallel=True)(_step_cars)
 PARALLEL_MIN_CARS = 256  # below this the thread start-up costs more than it saves
 
 
 @njit(cache=True)
-def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, out_pedals):
+def observe_cars(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs):
+    """Observations of every car (after a reset)."""
+    scratch = np.empty((states.shape[0], preview_m.shape[0]))
+    for b in range(states.shape[0]):
+        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
+                    scratch)
+
+
+@njit(cache=True)
+def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, margin, out_pedals):
     """QSS-following pedal for each car: the largest pedal that keeps the car, over the
     whole step, under the braking envelope (full brake to every cap ahead) and the caps.
 
-    Bisection over the pedal on copies of the state, with the env's own ``advance_car``.
+    Bisection over the pedal on copies of the state, with the env's own ``advance_car``;
+    ``margin`` (relative, e.g. 1e-4) keeps the end speed that far under the envelope, to
+    absorb the time-stepping error of braking.
     """
-    trial = np.empty(N_STATE)
-    out = np.empty(N_OUT)
-    length = cfg[CF_LENGTH]
+    trial = np.empty((1, N_STATE))
+    out = np.empty((1, N_OUT))
     for b in range(states.shape[0]):
         best = -1.0
         lo, hi = -1.0, 1.0
         for it in range(22):
             ped = hi if it == 0 else 0.5 * (lo + hi)
-            trial[:] = states[b]
-            advance_car(trial, ped, cfg, piece_s, piece_kappa, piece_cap, p, out)
-            limit = _interp_grid(trial[ST_POS] % length if cfg[CF_CLOSED] > 0.5 else trial[ST_POS],
-                                 env_s, env_v)
-            ok = out[OUT_EXCESS] <= 1e-9 and trial[ST_V] <= limit + 1e-9
+            trial[0, :] = states[b]
+            advance_car(trial, 0, ped, cfg, piece_s, piece_kappa, piece_cap, p, out)
+            limit = _interp_grid(trial[0, ST_POS], env_s, env_v)
+            ok = out[0, OUT_EXCESS] <= 1e-9 and trial[0, ST_V] <= limit * (1.0 - margin)
             if it == 0:
                 if ok:
                     best = 1.0

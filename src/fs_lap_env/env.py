@@ -17,7 +17,7 @@ from fs_lap_env.track import Track, load_track
 from fs_lap_env.vehicle import VehicleParams, load_vehicle
 
 DEFAULT_DT_S = 0.05
-DEFAULT_SUBSTEPS = 4
+DEFAULT_SUBSTEPS = 2
 DEFAULT_PREVIEW_M = (2.5, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 75.0,
                      90.0, 110.0, 130.0, 150.0)
 
@@ -98,6 +98,7 @@ class LapEngine:
         self.qss_t = np.ascontiguousarray(self.qss.t_s)
         self.qss_v = np.ascontiguousarray(self.qss.v_m_s)
         self.brake_env_v = np.ascontiguousarray(self.qss.v_brake_envelope_m_s)
+        self.piece_grid = _piece_grid(self.qss)
         self.v_scale = float(self.vehicle.top_speed())
         cfg = np.zeros(dyn.N_CFG)
         cfg[dyn.CF_DT] = config.dt_s
@@ -122,7 +123,8 @@ class LapEngine:
             + int(config.privileged_qss)
         self.time_limit_s = config.time_limit_factor * self.qss.lap_time_s * config.laps
         self.section_names = [sec.name for sec in tr.sections]
-        self.piece_section = np.asarray(tr.piece_section)
+        self.piece_section = np.asarray(tr.piece_section).tolist()
+        self.piece_cap_list = self.piece_cap.tolist()
 
     # -- spaces ------------------------------------------------------------
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -168,25 +170,49 @@ class LapEngine:
         st[dyn.ST_V] = v0
         st[dyn.ST_START] = s0
         st[dyn.ST_PIECE] = self.track.piece_index(s0)
-        st[dyn.ST_QT0] = float(self.qss.time_at(s0))
+        st[dyn.ST_QT] = float(self.qss.time_at(s0))
         st[dyn.ST_FINISH] = self.config.laps * L if self.track.closed else L - s0
         return st
 
     def observe(self, states: np.ndarray, obs: np.ndarray) -> None:
-        for b in range(states.shape[0]):
-            dyn.observe_car(states[b], self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
-                            self.preview_m, self.p, self.qss_s, self.qss_v, obs[b])
+        dyn.observe_cars(states, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
+                         self.preview_m, self.p, self.qss_s, self.qss_v, obs)
 
     def step(self, states, pedals, outs, rewards, obs) -> None:
         kernel = dyn.step_cars_parallel if states.shape[0] >= dyn.PARALLEL_MIN_CARS else dyn.step_cars
         kernel(states, pedals, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
-               self.qss_s, self.qss_t, self.qss_v, self.preview_m, outs, rewards, obs)
+               self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs, rewards, obs)
 
-    def reference_pedals(self, states: np.ndarray) -> np.ndarray:
+    def reference_pedals(self, states: np.ndarray, margin: float = 1e-4) -> np.ndarray:
+        """QSS-following pedals (see ``dynamics.reference_pedals``)."""
         out = np.empty(states.shape[0])
         dyn.reference_pedals(states, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
-                             self.p, self.qss_s, self.brake_env_v, out)
+                             self.p, self.qss_s, self.brake_env_v, margin, out)
         return out
+
+
+def _piece_grid(qss: QSSResult) -> np.ndarray:
+    """(first node, node count, spacing, start) of each piece on the QSS grid, for O(1) look-up."""
+    piece = qss.piece_of_interval
+    k = len(qss.track.piece_kappa)
+    counts = np.bincount(piece, minlength=k).astype(float)
+    first = np.concatenate(([0.0], np.cumsum(counts)[:-1]))
+    starts = qss.track.piece_s_m[:-1]
+    spacing = np.diff(qss.track.piece_s_m) / counts
+    return np.ascontiguousarray(np.column_stack([first, counts, spacing, starts]))
+
+
+def _scalar_pedal(action: Any) -> float:
+    """One pedal value: ±inf and out-of-range clipped to [−1, 1]; NaN refused (fast path)."""
+    if type(action) is np.ndarray and action.size == 1:
+        x = float(action.reshape(-1)[0])
+    elif isinstance(action, (float, int, np.floating, np.integer)):
+        x = float(action)
+    else:
+        return float(sanitize_pedals(action, 1)[0])
+    if x != x:
+        sanitize_pedals(x, 1)  # raises the NaN error
+    return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
 
 
 def sanitize_pedals(action: Any, n: int) -> np.ndarray:
@@ -284,7 +310,7 @@ class FSLapEnv(gym.Env):
     | track | "fb2020_endurance" | shipped track name, file path or Track |
     | vehicle | "ojaswat2020" | preset name, YAML path or VehicleParams |
     | dt_s | 0.05 | control time step [s] |
-    | substeps | 4 | integration sub-steps per control step |
+    | substeps | 2 | integration sub-steps per control step |
     | start | track's | "flying" (periodic) or "standing" |
     | laps | 1 | laps per episode |
     | preview_m | 2.5 … 150 (16) | preview distances [m] |
@@ -326,6 +352,7 @@ class FSLapEnv(gym.Env):
         self._states = np.zeros((1, dyn.N_STATE))
         self._outs = np.zeros((1, dyn.N_OUT))
         self._rewards = np.zeros(1)
+        self._pedal = np.zeros(1)
         self._obs = np.zeros((1, e.obs_dim), dtype=np.float32)
         self._episode: dict[str, Any] = {}
         self._renderer = None
@@ -341,64 +368,72 @@ class FSLapEnv(gym.Env):
                          "trace_pedal": [], "trace_t": [0.0]}
         if self._renderer is not None:
             self._renderer.reset()
-        info = self._info(done=False)
+        info = self._info(self._states[0].tolist(), self._outs[0].tolist(), done=False)
         info["qss_lap_time_s"] = e.qss.lap_time_s
         return self._obs[0].copy(), info
 
     def step(self, action):
         e = self.engine
-        pedal = sanitize_pedals(action, 1)
+        pedal = self._pedal
+        pedal[0] = _scalar_pedal(action)
         e.step(self._states, pedal, self._outs, self._rewards, self._obs)
-        out = self._outs[0]
+        st = self._states[0].tolist()
+        out = self._outs[0].tolist()
         ep = self._episode
-        if out[dyn.OUT_EXCESS] > 0:
+        excess = out[dyn.OUT_EXCESS]
+        if excess > 0:
             ep["overspeed_steps"] += 1
-            ep["max_overspeed_m_s"] = max(ep["max_overspeed_m_s"], float(out[dyn.OUT_EXCESS]))
-        ep["trace_s"].append(self._states[0, dyn.ST_START] + self._states[0, dyn.ST_TRAV])
-        ep["trace_v"].append(self._states[0, dyn.ST_V])
-        ep["trace_pedal"].append(float(pedal[0]))
-        ep["trace_t"].append(self._states[0, dyn.ST_T])
-        terminated = bool(out[dyn.OUT_FINISHED] > 0.5 or out[dyn.OUT_CRASHED] > 0.5)
-        truncated = bool(not terminated and self._states[0, dyn.ST_T] >= e.time_limit_s)
-        info = self._info(done=terminated or truncated)
+            if excess > ep["max_overspeed_m_s"]:
+                ep["max_overspeed_m_s"] = excess
+        ep["trace_s"].append(st[dyn.ST_START] + st[dyn.ST_TRAV])
+        ep["trace_v"].append(st[dyn.ST_V])
+        ep["trace_pedal"].append(pedal[0])
+        ep["trace_t"].append(st[dyn.ST_T])
+        finished = out[dyn.OUT_FINISHED] > 0.5
+        crashed = out[dyn.OUT_CRASHED] > 0.5
+        terminated = finished or crashed
+        truncated = not terminated and st[dyn.ST_T] >= e.time_limit_s
+        info = self._info(st, out, terminated or truncated)
         if self.render_mode == "human":
             self.render()
         return self._obs[0].copy(), float(self._rewards[0]), terminated, truncated, info
 
-    def _info(self, done: bool) -> dict[str, Any]:
-        e, st, out = self.engine, self._states[0], self._outs[0]
+    def _info(self, st: list, out: list, done: bool) -> dict[str, Any]:
+        e = self.engine
         piece = int(st[dyn.ST_PIECE])
-        finished = bool(out[dyn.OUT_FINISHED] > 0.5)
-        crashed = bool(out[dyn.OUT_CRASHED] > 0.5)
+        finished = out[dyn.OUT_FINISHED] > 0.5
+        crashed = out[dyn.OUT_CRASHED] > 0.5
+        excess = out[dyn.OUT_EXCESS]
         info: dict[str, Any] = {
-            "s_m": float(st[dyn.ST_POS]),
-            "distance_m": float(st[dyn.ST_TRAV]),
-            "v_m_s": float(st[dyn.ST_V]),
-            "lap_time_s": float(st[dyn.ST_T]),
+            "s_m": st[dyn.ST_POS],
+            "distance_m": st[dyn.ST_TRAV],
+            "v_m_s": st[dyn.ST_V],
+            "lap_time_s": st[dyn.ST_T],
             "segment": e.section_names[e.piece_section[piece]],
-            "v_lim_m_s": float(e.piece_cap[piece]),
-            "overspeed_m_s": float(out[dyn.OUT_EXCESS]),
+            "v_lim_m_s": e.piece_cap_list[piece],
+            "overspeed_m_s": excess,
             "is_success": finished and not crashed,
             "rewards": {
-                "progress": float(out[dyn.OUT_DQSS]),
-                "time": -float(out[dyn.OUT_DT]),
-                "overspeed": -e.config.overspeed_weight * float(out[dyn.OUT_EXCESS]),
-                "crash": -e.config.crash_penalty_s * float(crashed),
+                "progress": out[dyn.OUT_DQSS],
+                "time": -out[dyn.OUT_DT],
+                "overspeed": -e.config.overspeed_weight * excess,
+                "crash": -e.config.crash_penalty_s if crashed else 0.0,
             },
         }
         if done:
             ep = self._episode
+            qss_total = e.qss.lap_time_s * e.config.laps
             info["lap"] = {
                 "finished": finished,
                 "crashed": crashed,
-                "lap_time_s": float(st[dyn.ST_T]) if finished else math.nan,
-                "qss_lap_time_s": e.qss.lap_time_s * e.config.laps,
-                "ratio_to_qss": float(st[dyn.ST_T]) / (e.qss.lap_time_s * e.config.laps)
+                "lap_time_s": st[dyn.ST_T] if finished else math.nan,
+                "qss_lap_time_s": qss_total,
+                "ratio_to_qss": st[dyn.ST_T] / qss_total
                 if finished and st[dyn.ST_START] == 0.0 else math.nan,
-                "distance_m": float(st[dyn.ST_TRAV]),
+                "distance_m": st[dyn.ST_TRAV],
                 "overspeed_steps": ep["overspeed_steps"],
                 "max_overspeed_m_s": ep["max_overspeed_m_s"],
-                "start_s_m": float(st[dyn.ST_START]),
+                "start_s_m": st[dyn.ST_START],
             }
         return info
 

@@ -52,6 +52,10 @@ def piece_caps(piece_kappa: np.ndarray, p: np.ndarray) -> np.ndarray:
 @njit(cache=True, inline="always")
 def _heun(w: float, kappa: float, ds: float, p: np.ndarray, braking: bool) -> float:
     """Integrate w = v² over ds at full throttle (or, backwards, full brake)."""
+    if w == math.inf:
+        # No cap behind the braking envelope (an open finish on a straight): it stays
+        # unbounded. Evaluating the envelope at inf gives nan (inf·0 in the ellipse).
+        return w
     v = math.sqrt(w)
     k1 = 2.0 * (decel_max(v, kappa, p) if braking else accel_max(v, kappa, p))
     w1 = w + ds * k1

@@ -135,7 +135,7 @@ def _require_exact(p: np.ndarray, name: str) -> None:
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bands(p, hi2, alpha):
     """Fill the band table: upper w of each band and α of each; return (n_bands, β).
 
@@ -158,7 +158,7 @@ def _bands(p, hi2, alpha):
     return nb, beta
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _band_of(w, nb, hi2):
     for i in range(nb - 1):
         if w <= hi2[i]:
@@ -166,7 +166,7 @@ def _band_of(w, nb, hi2):
     return nb - 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _phi(beta, s):
     """(1 − e^{−2βs}) / β, → 2s as β → 0."""
     if beta > 0.0:
@@ -174,7 +174,7 @@ def _phi(beta, s):
     return 2.0 * s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _dist(w, wt, al, beta):
     """Distance for the band's curve to go from w to wt (wt on the side it moves to)."""
     if beta > 0.0:
@@ -183,7 +183,7 @@ def _dist(w, wt, al, beta):
     return (wt - w) / (2.0 * al)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _band_time(va, vb, d, al, beta):
     """Time for the band's curve to go from va to vb over distance d [s]."""
     if va == vb:
@@ -201,34 +201,38 @@ def _band_time(va, vb, d, al, beta):
     return (vb - va) / al
 
 
-@njit(cache=True)
-def _fwd(w0, d, wcap, nb, hi2, alpha, beta, floor):
+@njit(cache=True, inline="always", error_model="numpy")
+def _fwd(w0, d, wcap, nb, hi2, alpha, beta, floor, want_t):
     """Full throttle from w0 over distance d, held at wcap once reached.
 
-    Returns (w at d, time over d, cap reached, a⁺ at d).
+    Returns (w at d, time over d (0 unless want_t), cap reached, a⁺ at d).
     """
     w = w0
+    g = _band_of(w, nb, hi2)
     if d <= 0.0:
-        return w, 0.0, w >= wcap, 0.0
+        a0 = alpha[g] - beta * w
+        return w, 0.0, w >= wcap, (0.0 if floor and a0 < 0.0 else a0)
     t = 0.0
     rem = d
-    g = _band_of(w, nb, hi2)
     for _ in range(2 * nb + 4):
         al = alpha[g]
         a = al - beta * w
         if a > 0.0:
             top = hi2[g]
             tgt = top if top < wcap else wcap
+            wn = w + a * _phi(beta, rem)
+            # The curve is monotone: it reaches tgt within rem only if wn does.
             dd = _INF
-            if beta == 0.0 or tgt < al / beta:
+            if wn >= tgt and (beta == 0.0 or tgt < al / beta):
                 dd = _dist(w, tgt, al, beta)
             if dd >= rem:
-                wn = w + a * _phi(beta, rem)
                 if wn > tgt:
                     wn = tgt
-                t += _band_time(math.sqrt(w), math.sqrt(wn), rem, al, beta)
+                if want_t:
+                    t += _band_time(math.sqrt(w), math.sqrt(wn), rem, al, beta)
                 return wn, t, wn >= wcap, al - beta * wn
-            t += _band_time(math.sqrt(w), math.sqrt(tgt), dd, al, beta)
+            if want_t:
+                t += _band_time(math.sqrt(w), math.sqrt(tgt), dd, al, beta)
             rem -= dd
             w = tgt
             if tgt >= wcap:
@@ -253,11 +257,13 @@ def _fwd(w0, d, wcap, nb, hi2, alpha, beta, floor):
                 wn = lo
             if wn <= 0.0:
                 return 0.0, _INF, False, 0.0
-            t += _band_time(math.sqrt(w), math.sqrt(wn), rem, al, beta)
+            if want_t:
+                t += _band_time(math.sqrt(w), math.sqrt(wn), rem, al, beta)
             return wn, t, wn >= wcap, al - beta * wn
         if lo <= 0.0:
             return 0.0, _INF, False, 0.0  # comes to rest: stuck
-        t += _band_time(math.sqrt(w), math.sqrt(lo), dd, al, beta)
+        if want_t:
+            t += _band_time(math.sqrt(w), math.sqrt(lo), dd, al, beta)
         rem -= dd
         w = lo
         g -= 1
@@ -266,64 +272,72 @@ def _fwd(w0, d, wcap, nb, hi2, alpha, beta, floor):
     return w, t, w >= wcap, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _top_speed2(nb, hi2, alpha, beta, floor):
     """w where full throttle from rest settles (inf if it never does)."""
-    w, t, capped, a = _fwd(0.0, 1e7, _INF, nb, hi2, alpha, beta, floor)
+    w, t, capped, a = _fwd(0.0, 1e7, _INF, nb, hi2, alpha, beta, floor, False)
     g = _band_of(w, nb, hi2)
     if beta > 0.0 and alpha[g] > 0.0 and alpha[g] / beta <= hi2[g]:
         return alpha[g] / beta  # asymptote inside its band
     return w
 
 
-@njit(cache=True)
-def _piece(wf0, we, ell, cap2, brake, nb, hi2, alpha, beta, floor):
+@njit(cache=True, error_model="numpy")
+def _piece(wf0, we, ell, cap2, wF, tF, brake, nb, hi2, alpha, beta, floor):
     """Time over one piece of the profile min(C, F(wf0, x), B(we, ℓ − x)).
 
+    wF, tF: the capped forward curve's value at ℓ and its time (from the forward pass).
     Returns (time, peak w, x where braking starts (ℓ: no braking)).
     """
     b0 = we + 2.0 * brake * ell
     if b0 <= wf0:
         return (math.sqrt(b0) - math.sqrt(we)) / brake, b0, 0.0
-    wF, tF, capped, aF = _fwd(wf0, ell, cap2, nb, hi2, alpha, beta, floor)
     if wF <= we:
         return tF, max(wF, wf0), ell
-    lo = 0.0
+    # F and B cross inside the piece.
     sb = ell - (cap2 - we) / (2.0 * brake)  # where B reaches the cap (−inf for no cap)
     if sb > 0.0:
-        w1, t1, cap1, a1 = _fwd(wf0, sb, cap2, nb, hi2, alpha, beta, floor)
-        if cap1:
-            return t1 + (math.sqrt(cap2) - math.sqrt(we)) / brake, cap2, sb
-        lo = sb
+        x = sb
+        w, tx, capped, a = _fwd(wf0, sb, cap2, nb, hi2, alpha, beta, floor, False)
+        if capped:  # F reaches the cap first: full throttle, cap, full brake
+            tx = _fwd(wf0, sb, cap2, nb, hi2, alpha, beta, floor, True)[1]
+            return tx + (math.sqrt(cap2) - math.sqrt(we)) / brake, cap2, sb
+    else:
+        x = 0.0
+        w, tx, capped, a = _fwd(wf0, 0.0, _INF, nb, hi2, alpha, beta, floor, False)
+    lo = x
     hi = ell
-    # Safeguarded Newton on h(x) = F(x) − B(x), increasing (concave for a floored car).
-    x = lo
-    tol = 1e-13 * (1.0 + ell)
+    # Safeguarded Newton on h(x) = F(x) − B(x): increasing, and concave for a floored car, so
+    # the steps from the left do not overshoot. The time is stationary at the root, so
+    # the tolerance on x enters the time only at second order.
+    tol = 1e-10 * (1.0 + ell)
     for _ in range(200):
-        w, tx, cx, a = _fwd(wf0, x, _INF, nb, hi2, alpha, beta, floor)
         h = w - (we + 2.0 * brake * (ell - x))
-        if h == 0.0:
+        step = h / (2.0 * a + 2.0 * brake)
+        if abs(step) <= tol:
             break
         if h < 0.0:
             lo = x
         else:
             hi = x
-        xn = x - h / (2.0 * a + 2.0 * brake)
+        xn = x - step
         if not (lo < xn < hi):
             xn = 0.5 * (lo + hi)
-        if abs(xn - x) <= tol or hi - lo <= tol:
-            x = xn
+        if hi - lo <= tol:
             break
         x = xn
-    w, tx, cx, a = _fwd(wf0, x, _INF, nb, hi2, alpha, beta, floor)
+        w, tx, capped, a = _fwd(wf0, x, _INF, nb, hi2, alpha, beta, floor, False)
+    tx = _fwd(wf0, x, _INF, nb, hi2, alpha, beta, floor, True)[1]
     wx = we + 2.0 * brake * (ell - x)
     return tx + (math.sqrt(wx) - math.sqrt(we)) / brake, wx, x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrake):
     """Exact passes and piece times; fills node arrays (K+1) and piece arrays (K); returns lap time."""
     K = piece_len.shape[0]
+    fw_end = np.empty(K)  # capped full-throttle curve at each piece's end, before the node cap
+    fw_t = np.empty(K)  # and its time over the piece
     hi2 = np.empty(MAX_BANDS)
     alpha = np.empty(MAX_BANDS)
     nb, beta = _bands(p, hi2, alpha)
@@ -347,7 +361,8 @@ def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrak
         w = 0.0 if standing else node[0]
         wf[0] = w
         for k in range(K):
-            w = _fwd(w, piece_len[k], cap2[k], nb, hi2, alpha, beta, floor)[0]
+            w, fw_t[k], c_, a_ = _fwd(w, piece_len[k], cap2[k], nb, hi2, alpha, beta, floor, True)
+            fw_end[k] = w
             if w > node[k + 1]:
                 w = node[k + 1]
             wf[k + 1] = w
@@ -372,7 +387,8 @@ def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrak
             wf[k0] = w
             for m in range(K):
                 k = (k0 + m) % K
-                w = _fwd(w, piece_len[k], cap2[k], nb, hi2, alpha, beta, floor)[0]
+                w, fw_t[k], c_, a_ = _fwd(w, piece_len[k], cap2[k], nb, hi2, alpha, beta, floor, True)
+                fw_end[k] = w
                 if w > node[k + 1]:
                     w = node[k + 1]
                 wf[(k + 1) % K] = w
@@ -392,7 +408,8 @@ def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrak
 
     lap = 0.0
     for k in range(K):
-        t, pk, xb = _piece(wf[k], wb[k + 1], piece_len[k], cap2[k], brake, nb, hi2, alpha, beta, floor)
+        t, pk, xb = _piece(wf[k], wb[k + 1], piece_len[k], cap2[k], fw_end[k], fw_t[k], brake,
+                           nb, hi2, alpha, beta, floor)
         tp[k] = t
         wpeak[k] = pk
         xbrake[k] = xb
@@ -400,7 +417,7 @@ def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrak
     return lap
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lap_time(piece_len, piece_kappa, p, closed, standing):
     K = piece_len.shape[0]
     wf = np.empty(K + 1)
@@ -411,7 +428,7 @@ def _lap_time(piece_len, piece_kappa, p, closed, standing):
     return _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, pk, xb)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _batch(piece_len, piece_kappa, packed, closed, standing):
     out = np.empty(packed.shape[0])
     for b in prange(packed.shape[0]):
@@ -419,7 +436,7 @@ def _batch(piece_len, piece_kappa, packed, closed, standing):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _speed_at(s, piece_s, piece_kappa, wf, wb, p):
     """Exact speed [m/s] at each distance in s (already wrapped into [0, L])."""
     hi2 = np.empty(MAX_BANDS)
@@ -438,7 +455,7 @@ def _speed_at(s, piece_s, piece_kappa, wf, wb, p):
         x = s[i] - piece_s[k]
         ell = piece_s[k + 1] - piece_s[k]
         c = corner_speed_limit(piece_kappa[k], p)
-        w = _fwd(wf[k], x, c * c, nb, hi2, alpha, beta, floor)[0]
+        w = _fwd(wf[k], x, c * c, nb, hi2, alpha, beta, floor, False)[0]
         b = wb[k + 1] + 2.0 * brake * (ell - x)
         out[i] = math.sqrt(min(w, b))
     return out

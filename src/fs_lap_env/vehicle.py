@@ -258,7 +258,7 @@ def engine_force(v: float, p: np.ndarray) -> float:
     f = p[P_TORQUE] * p[P_RATIO0 + i] * p[P_EFF] / p[P_WHEEL_R]
     power = p[P_POWER] * p[P_EFF]
     if v > 0.0 and f * v > power:
-        f = power / v
+        f = power / max(v, 1e-300)  # max(): LLVM may hoist the division above the v > 0 test
     return f
 
 

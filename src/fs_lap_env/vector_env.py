@@ -1,0 +1,247 @@
+"""NumPy-batched FSLap: a Gymnasium ``VectorEnv`` and a Stable-Baselines3 ``VecEnv``.
+
+Both step every car with one call of the compiled kernel that the single env uses
+(``dynamics.step_cars``), so the physics is never written twice. Car i started with
+seed ``seed + i`` follows exactly the trajectory of ``FSLapEnv`` reset with that seed
+and given the same actions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from fs_lap_env import dynamics as dyn
+from fs_lap_env.env import LapConfig, LapEngine, sanitize_pedals
+from fs_lap_env.errors import InputError
+
+
+class _Batch:
+    """State of n cars on one task, with per-car random generators and episode stats."""
+
+    def __init__(self, engine: LapEngine, n: int):
+        if not (isinstance(n, int) and n >= 1):
+            raise InputError(f"num_envs must be an integer ≥ 1, got {n!r}")
+        self.engine = engine
+        self.n = n
+        self.states = np.zeros((n, dyn.N_STATE))
+        self.outs = np.zeros((n, dyn.N_OUT))
+        self.rewards = np.zeros(n)
+        self.obs = np.zeros((n, engine.obs_dim), dtype=np.float32)
+        self.rngs = [seeding.np_random(None)[0] for _ in range(n)]
+        self.overspeed_steps = np.zeros(n, dtype=np.int64)
+        self.max_overspeed = np.zeros(n)
+
+    def seed(self, seed: int | Sequence[int] | None) -> None:
+        if seed is None:
+            return
+        seeds = [seed + i for i in range(self.n)] if isinstance(seed, (int, np.integer)) else list(seed)
+        if len(seeds) != self.n:
+            raise InputError(f"reset seed: expected {self.n} seeds, got {len(seeds)}")
+        self.rngs = [seeding.np_random(int(s))[0] for s in seeds]
+
+    def reset_cars(self, idx: np.ndarray, options: dict | None = None) -> None:
+        e = self.engine
+        for i in idx:
+            self.states[i] = e.start_state(self.rngs[i], options)
+        self.overspeed_steps[idx] = 0
+        self.max_overspeed[idx] = 0.0
+        self.outs[idx] = 0.0
+        sub = self.states[idx]
+        obs = np.zeros((len(idx), e.obs_dim), dtype=np.float32)
+        e.observe(sub, obs)
+        self.obs[idx] = obs
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pedals = sanitize_pedals(actions, self.n)
+        e = self.engine
+        e.step(self.states, pedals, self.outs, self.rewards, self.obs)
+        excess = self.outs[:, dyn.OUT_EXCESS]
+        self.overspeed_steps += excess > 0
+        np.maximum(self.max_overspeed, excess, out=self.max_overspeed)
+        finished = self.outs[:, dyn.OUT_FINISHED] > 0.5
+        crashed = self.outs[:, dyn.OUT_CRASHED] > 0.5
+        terminated = finished | crashed
+        truncated = ~terminated & (self.states[:, dyn.ST_T] >= e.time_limit_s)
+        return terminated, truncated, finished & ~crashed
+
+    def lap_info(self, i: int) -> dict[str, Any]:
+        e, st, out = self.engine, self.states[i], self.outs[i]
+        finished = bool(out[dyn.OUT_FINISHED] > 0.5)
+        crashed = bool(out[dyn.OUT_CRASHED] > 0.5)
+        qss_total = e.qss.lap_time_s * e.config.laps
+        return {
+            "finished": finished,
+            "crashed": crashed,
+            "lap_time_s": float(st[dyn.ST_T]) if finished else math.nan,
+            "qss_lap_time_s": qss_total,
+            "ratio_to_qss": float(st[dyn.ST_T]) / qss_total
+            if finished and st[dyn.ST_START] == 0.0 else math.nan,
+            "distance_m": float(st[dyn.ST_TRAV]),
+            "overspeed_steps": int(self.overspeed_steps[i]),
+            "max_overspeed_m_s": float(self.max_overspeed[i]),
+            "start_s_m": float(st[dyn.ST_START]),
+        }
+
+
+class FSLapVectorEnv(VectorEnv):
+    """``num_envs`` FSLap cars stepped together (Gymnasium 1.x ``VectorEnv``).
+
+    Takes the same keyword arguments as ``FSLapEnv``. Autoreset follows Gymnasium's
+    next-step mode: the step after a car's episode ends resets that car and returns its
+    first observation, with reward 0 and terminated = truncated = False.
+    ``infos`` carries ``s_m``, ``v_m_s``, ``lap_time_s`` (the episode clock) for every car,
+    and ``lap`` (a dict of arrays, as in ``FSLapEnv``'s final info) with mask ``_lap`` for
+    the cars whose episode ended in this step.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
+        if render_mode is not None:
+            raise InputError("FSLapVectorEnv does not render; render a single FSLapEnv instead")
+        self.engine = LapEngine(LapConfig(**kwargs))
+        self._batch = _Batch(self.engine, num_envs)
+        self.num_envs = num_envs
+        low, high = self.engine.observation_bounds()
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.render_mode = None
+        self._prev_done = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
+        super().reset(seed=seed if isinstance(seed, (int, type(None))) else None)
+        self._batch.seed(seed)
+        self._batch.reset_cars(np.arange(self.num_envs), options)
+        self._prev_done[:] = False
+        b = self._batch
+        info = {"s_m": b.states[:, dyn.ST_POS].copy(), "v_m_s": b.states[:, dyn.ST_V].copy()}
+        return b.obs.copy(), info
+
+    def step(self, actions):
+        b = self._batch
+        terminated, truncated, _success = b.step(actions)
+        rewards = b.rewards.copy()
+        info: dict[str, Any] = {}
+        ended = terminated | truncated
+        if ended.any():
+            laps = [b.lap_info(i) for i in np.flatnonzero(ended)]
+            info["lap"] = {k: _fill(self.num_envs, ended, [lap[k] for lap in laps]) for k in laps[0]}
+            info["_lap"] = ended.copy()
+        info["s_m"] = b.states[:, dyn.ST_POS].copy()
+        info["v_m_s"] = b.states[:, dyn.ST_V].copy()
+        info["lap_time_s"] = b.states[:, dyn.ST_T].copy()
+        if self._prev_done.any():
+            idx = np.flatnonzero(self._prev_done)
+            b.reset_cars(idx)
+            rewards[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
+            info["s_m"][idx] = b.states[idx, dyn.ST_POS]
+            info["v_m_s"][idx] = b.states[idx, dyn.ST_V]
+            info["lap_time_s"][idx] = 0.0
+            if "_lap" in info:
+                info["_lap"][idx] = False
+        self._prev_done = terminated | truncated
+        return b.obs.copy(), rewards, terminated, truncated, info
+
+    def reference_actions(self) -> np.ndarray:
+        """QSS-following pedals for every car, shape (num_envs, 1)."""
+        return self.engine.reference_pedals(self._batch.states).astype(np.float32)[:, None]
+
+
+def _fill(n: int, mask: np.ndarray, values: list) -> np.ndarray:
+    first = values[0]
+    dtype = bool if isinstance(first, bool) else (np.int64 if isinstance(first, int) else float)
+    out = np.zeros(n, dtype=dtype)
+    out[mask] = values
+    return out
+
+
+def make_sb3_vec_env(num_envs: int = 16, seed: int | None = None, **kwargs: Any):
+    """A Stable-Baselines3 ``VecEnv`` over the batched FSLap (see ``FSLapSB3VecEnv``)."""
+    return FSLapSB3VecEnv(num_envs=num_envs, seed=seed, **kwargs)
+
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
+except ImportError:  # pragma: no cover - SB3 is a dependency, but keep the env importable
+    _SB3VecEnv = object
+
+
+class FSLapSB3VecEnv(_SB3VecEnv):
+    """Stable-Baselines3 ``VecEnv`` stepping all cars with the batched kernel.
+
+    SB3's convention: a finished car is reset within the same step; its last observation
+    is in ``infos[i]["terminal_observation"]``, with ``TimeLimit.truncated`` set on
+    truncation, ``is_success`` and the ``lap`` summary.
+    """
+
+    def __init__(self, num_envs: int = 16, seed: int | None = None, **kwargs: Any):
+        self.engine = LapEngine(LapConfig(**kwargs))
+        self._batch = _Batch(self.engine, num_envs)
+        low, high = self.engine.observation_bounds()
+        obs_space = spaces.Box(low, high, dtype=np.float32)
+        act_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        super().__init__(num_envs, obs_space, act_space)
+        self._seed = seed
+        self._actions = None
+        self.render_mode = None
+
+    def reset(self):
+        self._batch.seed(self._seed)
+        self._seed = None
+        self._batch.reset_cars(np.arange(self.num_envs))
+        self._reset_infos = [{} for _ in range(self.num_envs)]
+        return self._batch.obs.copy()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        b = self._batch
+        terminated, truncated, success = b.step(self._actions)
+        rewards = b.rewards.astype(np.float32)
+        dones = terminated | truncated
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            idx = np.flatnonzero(dones)
+            for i in idx:
+                infos[i] = {"terminal_observation": b.obs[i].copy(), "is_success": bool(success[i]),
+                            "TimeLimit.truncated": bool(truncated[i]), "lap": b.lap_info(i)}
+            b.reset_cars(idx)
+        return b.obs.copy(), rewards, dones, infos
+
+    def seed(self, seed: int | None = None):
+        self._seed = seed
+        return [None if seed is None else seed + i for i in range(self.num_envs)]
+
+    def close(self) -> None:
+        return None
+
+    def get_attr(self, attr_name: str, indices=None):
+        return [getattr(self, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False for _ in self._indices(indices)]
+
+    def _indices(self, indices):
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices

@@ -1,0 +1,124 @@
+"""Shared fixtures and independent hand-written physics for the core tests.
+
+The hand formulas here are written from SPEC §2/§3 (the paper's numbers), not
+from the package, so the tests compare the package against an independent model.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fs_lap_env.track import track_from_segments
+from fs_lap_env.vehicle import load_vehicle
+
+# --- the paper's car (SPEC §2), written out by hand -------------------------
+PAPER = dict(
+    m=320.0, g=9.81, mu=1.0, cl_a=1.2, cd_a=0.8926, rho=1.2, c_rr=0.02,
+    torque=54.9, r_wheel=0.2286, brake=24.52,
+    ratios=(2.78, 2.05, 1.68, 1.45, 1.30, 1.18),
+    bands=(23.89, 32.5, 39.722, 46.11, 51.388),
+)
+
+
+def paper_gear_ratio(v: float) -> float:
+    """Gearbox ratio engaged at v in the paper's gearsel() (band upper speeds inclusive)."""
+    for ratio, top in zip(PAPER["ratios"], PAPER["bands"]):
+        if v <= top:
+            return ratio
+    return PAPER["ratios"][-1]
+
+
+def paper_accel(v: float) -> float:
+    """a(v) = max(0, (gear·T/r − ½ρCdA v² − 0.02 (m g + ½ρClA v²)) / m)."""
+    p = PAPER
+    f_trac = paper_gear_ratio(v) * p["torque"] / p["r_wheel"]
+    f_drag = 0.5 * p["rho"] * p["cd_a"] * v * v
+    f_roll = p["c_rr"] * (p["m"] * p["g"] + 0.5 * p["rho"] * p["cl_a"] * v * v)
+    return max(0.0, (f_trac - f_drag - f_roll) / p["m"])
+
+
+def paper_vlim(radius_m: float, corner_mass: float = 320.0) -> float:
+    """The paper's corner formula sqrt(μ m g / (m_c/r − μ Cl ρ A / 2)); inf past R_crit."""
+    p = PAPER
+    den = corner_mass / radius_m - p["mu"] * p["cl_a"] * p["rho"] / 2.0
+    return math.inf if den <= 0 else math.sqrt(p["mu"] * p["m"] * p["g"] / den)
+
+
+# --- the consistent preset (SPEC §3), straight-line a⁺ by hand ---------------
+CONSISTENT_FINAL_DRIVE = 4.30
+CONSISTENT_REDLINE_RPM = 12000.0
+CONSISTENT_POWER_W = 69000.0
+
+
+def consistent_bands() -> list[float]:
+    omega = CONSISTENT_REDLINE_RPM * 2 * math.pi / 60
+    return [omega * PAPER["r_wheel"] / (g * CONSISTENT_FINAL_DRIVE) for g in PAPER["ratios"]]
+
+
+def consistent_accel_straight(v: float) -> float:
+    """Straight-line a⁺ of ojaswat2020_consistent: min(engine, power, grip) − drag − rolling."""
+    p = PAPER
+    bands = consistent_bands()
+    normal = p["m"] * p["g"] + 0.5 * p["rho"] * p["cl_a"] * v * v
+    resist = 0.5 * p["rho"] * p["cd_a"] * v * v + p["c_rr"] * normal
+    if v > bands[-1]:
+        f = 0.0  # rev limiter
+    else:
+        ratio = next(r for r, top in zip(p["ratios"], bands) if v <= top)
+        f = p["torque"] * ratio * CONSISTENT_FINAL_DRIVE / p["r_wheel"]
+        if v > 0:
+            f = min(f, CONSISTENT_POWER_W / v)
+    f = min(f, p["mu"] * normal)
+    return (f - resist) / p["m"]
+
+
+# --- fixtures -----------------------------------------------------------------
+@pytest.fixture(scope="session")
+def paper_car():
+    return load_vehicle("ojaswat2020")
+
+
+@pytest.fixture(scope="session")
+def as_coded_car():
+    return load_vehicle("ojaswat2020_as_coded")
+
+
+@pytest.fixture(scope="session")
+def consistent_car():
+    return load_vehicle("ojaswat2020_consistent")
+
+
+@pytest.fixture(scope="session", params=["ojaswat2020", "ojaswat2020_as_coded", "ojaswat2020_consistent"])
+def any_car(request):
+    return load_vehicle(request.param)
+
+
+def write(path: Path, text: str | bytes) -> Path:
+    """Write a test input file and return its path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def straight(length_m: float, **kw) -> dict:
+    return {"type": "straight", "length_m": length_m, **kw}
+
+
+def arc(radius_m: float, length_m: float, **kw) -> dict:
+    return {"type": "arc", "radius_m": radius_m, "length_m": length_m, **kw}
+
+
+def open_straight(length_m: float):
+    return track_from_segments("straight", [straight(length_m)], closed=False, default_start="standing")
+
+
+def circle_xy(radius_m: float, n: int) -> np.ndarray:
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([radius_m * np.cos(th), radius_m * np.sin(th)])

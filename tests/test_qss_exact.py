@@ -1,0 +1,267 @@
+"""The exact (closed-form) QSS solver: analytic cases, agreement with the grid solver, refusals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate, optimize
+
+import fs_lap_env as fl
+from fs_lap_env import qss
+from fs_lap_env.errors import InputError
+from fs_lap_env.qss_exact import (
+    exact_batch_lap_times,
+    exact_lap_time,
+    exact_solution,
+    supports_exact,
+)
+from fs_lap_env.track import track_from_segments
+
+PAPER_PRESETS = ("ojaswat2020", "ojaswat2020_as_coded")
+
+
+@pytest.fixture(scope="module")
+def fb2020():
+    return fl.load_track("fb2020_endurance")
+
+
+def variant(base: fl.VehicleParams, **changes) -> fl.VehicleParams:
+    """A validated copy with fields replaced (model_copy would keep the cached packed vector)."""
+    return fl.VehicleParams(**{**base.model_dump(), **changes})
+
+
+def v_lim_by_hand(veh: fl.VehicleParams, radius: float) -> float:
+    """SPEC §2: v_lim = sqrt(μ m g / (m_c / r − μ ½ρClA))."""
+    q = 0.5 * veh.air_density_kg_m3 * veh.cl_a_m2
+    return math.sqrt(veh.mu * veh.mass_kg * veh.gravity_m_s2 / (veh.corner_mass / radius - veh.mu * q))
+
+
+def accel_by_hand(veh: fl.VehicleParams, v: float) -> float:
+    """SPEC §2: a = max(0, (gear(v) T / r − ½ρCdA v² − c_rr (m g + ½ρClA v²)) / m)."""
+    bands = veh.band_upper_speeds_m_s
+    gear = next(i for i, b in enumerate(bands) if v <= b or i == len(bands) - 1)
+    f_trac = veh.overall_ratios[gear] * veh.engine_torque_nm * veh.drivetrain_efficiency / veh.wheel_radius_m
+    rho = veh.air_density_kg_m3
+    drag = 0.5 * rho * veh.cd_a_m2 * v * v
+    roll = veh.rolling_coeff * (veh.mass_kg * veh.gravity_m_s2 + 0.5 * rho * veh.cl_a_m2 * v * v)
+    a = (f_trac - drag - roll) / veh.mass_kg
+    return max(0.0, a) if veh.accel_floor_zero else a
+
+
+# ---------------------------------------------------------------------------
+# Against the grid solver
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+@pytest.mark.parametrize("start", ["flying", "standing"])
+def test_matches_grid_at_fine_resolution(fb2020, preset, start):
+    exact = exact_lap_time(fb2020, preset, start)
+    grid = qss.lap_time(fb2020, preset, start, resolution_m=0.01)
+    assert abs(grid - exact) < 2e-4
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+def test_profile_matches_grid(fb2020, preset):
+    sol = exact_solution(fb2020, preset)
+    grid = qss.solve_qss(fb2020, preset, resolution_m=0.01)
+    # Node (piece-boundary) speeds, and the whole profile.
+    assert np.max(np.abs(np.interp(sol.s_m, grid.s_m, grid.v_m_s) - sol.v_m_s)) < 1e-6
+    assert np.max(np.abs(sol.speed_at(grid.s_m) - grid.v_m_s)) < 5e-4
+    assert sol.t_s[-1] == pytest.approx(sol.lap_time_s, rel=1e-14)
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+def test_grid_error_shrinks_towards_exact(fb2020, preset, capsys):
+    exact = exact_lap_time(fb2020, preset)
+    table = [(ds, qss.lap_time(fb2020, preset, resolution_m=ds) - exact)
+             for ds in (0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005)]
+    with capsys.disabled():
+        print(f"\n{preset}: exact flying lap {exact:.6f} s; grid − exact:")
+        print(f"{'ds [m]':>8} {'error [s]':>12} {'|err| / |err(0.5 m)|':>22} {'|err(prev)| / |err|':>20}")
+        for i, (ds, err) in enumerate(table):
+            prev = f"{abs(table[i - 1][1]) / abs(err):20.2f}" if i else " " * 20
+            print(f"{ds:8.3f} {err:12.3e} {abs(err) / abs(table[0][1]):22.2e} {prev}")
+    errs = np.abs([e for _, e in table])
+    # Every resolution is within a first-order bound (the kinks at gear shifts, caps and braking
+    # points are met inside intervals), and the error falls by two orders of magnitude or more.
+    for (ds, _), e in zip(table, errs):
+        assert e <= 7e-3 * ds
+    assert errs[-1] < errs[0] / 100.0
+    assert errs[-2:].max() < 2e-5
+
+
+def test_generated_track_matches_grid():
+    track = fl.load_track("generated_7km")
+    assert len(track.piece_kappa) == 1400
+    for preset in PAPER_PRESETS:
+        exact = exact_lap_time(track, preset)
+        assert abs(qss.lap_time(track, preset, resolution_m=0.05) - exact) < 1e-3
+        assert abs(qss.lap_time(track, preset, resolution_m=5.0) - exact) < 1.0
+
+
+# ---------------------------------------------------------------------------
+# Analytic cases
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+@pytest.mark.parametrize("radius", [3.5, 10.0, 50.0])
+def test_circle_at_cap_is_length_over_v_lim(preset, radius):
+    veh = fl.load_vehicle(preset)
+    length = 2.0 * math.pi * radius
+    track = track_from_segments("circle", [{"type": "arc", "radius_m": radius, "length_m": length}])
+    assert exact_lap_time(track, veh) == pytest.approx(length / v_lim_by_hand(veh, radius), rel=1e-14)
+
+
+def test_arc_inside_a_lap_is_driven_at_its_cap():
+    veh = fl.load_vehicle("ojaswat2020")
+    track = track_from_segments("t", [
+        {"type": "straight", "length_m": 120.0},
+        {"type": "arc", "radius_m": 12.0, "length_m": 80.0},
+        {"type": "straight", "length_m": 60.0},
+        {"type": "arc", "radius_m": 8.0, "length_m": 25.13},
+    ])
+    sol = exact_solution(track, veh)
+    v1 = v_lim_by_hand(veh, 12.0)
+    assert sol.piece_time_s[1] == pytest.approx(80.0 / v1, rel=1e-13)
+    assert sol.piece_time_s[3] == pytest.approx(25.13 / v_lim_by_hand(veh, 8.0), rel=1e-13)
+    assert sol.v_m_s[1] == pytest.approx(v1, rel=1e-14) and sol.v_m_s[2] == pytest.approx(v1, rel=1e-14)
+
+
+def test_no_binding_cap_is_drag_limited_top_speed():
+    # Radius above the critical radius m / (μ ½ρClA) ≈ 444 m: flat out all the way round.
+    veh = fl.load_vehicle("ojaswat2020")
+    assert veh.critical_radius_m < 600.0
+    length = 2.0 * math.pi * 600.0
+    track = track_from_segments("big", [{"type": "arc", "radius_m": 600.0, "length_m": length}])
+    # Second gear's asymptote sqrt(α/β) (first gear's lies above its band).
+    m, rho = veh.mass_kg, veh.air_density_kg_m3
+    beta = 0.5 * rho * (veh.cd_a_m2 + veh.rolling_coeff * veh.cl_a_m2) / m
+    alpha2 = (veh.engine_torque_nm * veh.gear_ratios[1] / veh.wheel_radius_m
+              - veh.rolling_coeff * m * veh.gravity_m_s2) / m
+    v_top = math.sqrt(alpha2 / beta)
+    assert veh.gear_speed_limits_m_s[0] < v_top < veh.gear_speed_limits_m_s[1]
+    assert exact_lap_time(track, veh) == pytest.approx(length / v_top, rel=1e-14)
+    assert veh.top_speed() == pytest.approx(v_top, rel=1e-9)
+
+
+def _standing_run_by_quadrature(veh, distance):
+    """(time, end speed) of full throttle from rest over distance: ∫ v/a dv = distance, t = ∫ dv/a."""
+    bands = [b for b in veh.band_upper_speeds_m_s if math.isfinite(b)]
+
+    def dist(v_end):
+        pts = [b for b in bands if b < v_end]
+        return integrate.quad(lambda v: v / accel_by_hand(veh, v), 0.0, v_end, points=pts or None,
+                              epsabs=0.0, epsrel=1e-12, limit=400)[0]
+
+    v_top = veh.top_speed()
+    v_end = optimize.brentq(lambda v: dist(v) - distance, 1e-6, v_top * (1 - 1e-12), xtol=1e-15, rtol=1e-15)
+    pts = [b for b in bands if b < v_end]
+    t = integrate.quad(lambda v: 1.0 / accel_by_hand(veh, v), 0.0, v_end, points=pts or None,
+                       epsabs=0.0, epsrel=1e-12, limit=400)[0]
+    return t, v_end
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+@pytest.mark.parametrize("distance", [75.0, 400.0])
+def test_standing_straight_against_quadrature(preset, distance):
+    veh = fl.load_vehicle(preset)
+    track = track_from_segments("straight", [{"type": "straight", "length_m": distance}],
+                                closed=False, default_start="standing")
+    t_quad, v_quad = _standing_run_by_quadrature(veh, distance)
+    sol = exact_solution(track, veh)
+    assert sol.lap_time_s == pytest.approx(t_quad, rel=1e-9)
+    assert sol.v_m_s[-1] == pytest.approx(v_quad, rel=1e-9)
+    if distance == 75.0:  # the shipped acceleration event
+        assert exact_lap_time("acceleration", veh) == pytest.approx(t_quad, rel=1e-9)
+    else:
+        assert v_quad > veh.gear_speed_limits_m_s[0]  # the run shifts into second gear
+
+
+def test_braking_distance_and_point():
+    veh = fl.load_vehicle("ojaswat2020")
+    track = track_from_segments("brake", [
+        {"type": "straight", "length_m": 200.0},
+        {"type": "arc", "radius_m": 10.0, "length_m": 30.0},
+    ], closed=False, default_start="standing")
+    sol = exact_solution(track, veh)
+    v2 = v_lim_by_hand(veh, 10.0)
+    a = veh.brake_decel_m_s2
+    s_b = sol.piece_brake_start_m[0]
+    assert 0.0 < s_b < 200.0 and np.isnan(sol.piece_brake_start_m[1])
+    v1 = sol.speed_at(s_b)
+    # Braking distance (v1² − v2²) / (2a) ends at the corner entry, at the corner's cap.
+    assert (v1**2 - v2**2) / (2 * a) == pytest.approx(200.0 - s_b, rel=1e-9)
+    assert sol.v_m_s[1] == pytest.approx(v2, rel=1e-14)
+    # The braking point is where the standing full-throttle run reaches v1.
+    t_acc, v_acc = _standing_run_by_quadrature(veh, s_b)
+    assert v_acc == pytest.approx(v1, rel=1e-9)
+    assert sol.piece_time_s[0] == pytest.approx(t_acc + (v1 - v2) / a, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# Properties of the solution
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preset", PAPER_PRESETS)
+def test_flying_lap_is_periodic_and_never_above_a_cap(fb2020, preset):
+    sol = exact_solution(fb2020, preset)
+    assert sol.v_m_s[0] == sol.v_m_s[-1]
+    s = np.linspace(0.0, fb2020.length_m, 200_001)
+    v = sol.speed_at(s)
+    caps = sol.piece_cap_m_s[np.array([fb2020.piece_index(x) for x in s[::100]])]
+    assert np.all(v[::100] <= caps * (1 + 1e-14))
+    node_caps = np.minimum(sol.piece_cap_m_s, np.roll(sol.piece_cap_m_s, 1))
+    assert np.all(sol.v_m_s[:-1] <= node_caps * (1 + 1e-14))
+    assert np.all(sol.piece_v_max_m_s <= sol.piece_cap_m_s * (1 + 1e-14))
+    # The lowest-cap corner (C13) is taken at its cap.
+    k = int(np.argmin(sol.piece_cap_m_s))
+    assert sol.piece_v_max_m_s[k] == pytest.approx(sol.piece_cap_m_s[k], rel=1e-14)
+
+
+def test_batch_matches_single(fb2020):
+    base = fl.load_vehicle("ojaswat2020")
+    cars = [base, base.scaled(mass_kg=1.07), base.scaled(cl_a_m2=0.93, cd_a_m2=1.05),
+            base.scaled(engine_torque_nm=1.09)]
+    laps = exact_batch_lap_times(fb2020, np.stack([c.packed for c in cars]))
+    for car, lap in zip(cars, laps):
+        assert lap == pytest.approx(exact_lap_time(fb2020, car), rel=1e-14)
+    assert laps[3] < laps[0] < laps[1]
+
+
+# ---------------------------------------------------------------------------
+# Refusals
+# ---------------------------------------------------------------------------
+
+
+def test_supports_exact():
+    assert supports_exact("ojaswat2020") and supports_exact("ojaswat2020_as_coded")
+    assert not supports_exact("ojaswat2020_consistent")
+    base = fl.load_vehicle("ojaswat2020")
+    assert not supports_exact(variant(base, power_cap_w=60e3))
+    assert not supports_exact(variant(base, brake_decel_m_s2=None))
+    assert supports_exact(base.packed)
+
+
+def test_non_band_affine_vehicle_is_refused(fb2020):
+    with pytest.raises(InputError, match="exact solver needs .*use solve_qss") as info:
+        exact_lap_time(fb2020, "ojaswat2020_consistent")
+    msg = str(info.value)
+    assert "\n" not in msg and "power cap" in msg and "friction ellipse" in msg
+    with pytest.raises(InputError, match="use solve_qss"):
+        exact_solution(fb2020, "ojaswat2020_consistent")
+    with pytest.raises(InputError, match="row 1"):
+        exact_batch_lap_times(fb2020, np.stack([fl.load_vehicle(n).packed
+                                                for n in ("ojaswat2020", "ojaswat2020_consistent")]))
+
+
+def test_car_that_cannot_move_is_refused():
+    base = fl.load_vehicle("ojaswat2020")
+    weak = variant(base, engine_torque_nm=1.0)
+    assert math.isinf(exact_lap_time("acceleration", weak))
+    with pytest.raises(InputError, match="cannot move"):
+        exact_solution("acceleration", weak)
