@@ -18,7 +18,7 @@ Measures, in one run and on one machine, so ratios are meaningful even when it i
 Timings are medians of single calls (``time.perf_counter``) after a numba warm-up.
 Targets: (a) ≤ 0.3 ms, (b) ≤ 0.3 ms per lap, (c) ≤ 3 s.
 
-Run:  .venv/bin/python scripts/bench_qss.py [--quick] [--batch-resolution 0.2]
+Run:  .venv/bin/python scripts/bench_qss.py [--quick] [--batch-resolution 0.5] [--only a|b|c]
 """
 
 from __future__ import annotations
@@ -268,7 +268,8 @@ def bench_b(args) -> None:
     for name in (PAPER, CONSISTENT):
         veh = fl.load_vehicle(name)
         t_py, lap_py = median_time(lambda: py_lap_time(track, veh.packed, ds), args.py_repeat * 3)
-        t_grid, lap_grid = median_time(lambda: qss.lap_time(track, veh, resolution_m=ds), args.repeat * 5, 0.5)
+        t_grid, lap_grid = median_time(lambda: qss.lap_time(track, veh, resolution_m=ds),
+                                       args.repeat * 5, 0.5)
         row("(b) generated_7km " + name, "grid qss.lap_time", grid, lap_grid, t_grid, t_py, TARGET_LAP_S)
         if qss_exact.supports_exact(veh):
             t_ex, lap_ex = median_time(lambda: qss_exact.exact_lap_time(track, veh), args.repeat * 5, 0.5)
@@ -291,7 +292,8 @@ def bench_c(args) -> list[str]:
             ref = base.scaled(mass_kg=f[i, 0], cl_a_m2=f[i, 1], cd_a_m2=f[i, 2], engine_torque_nm=f[i, 3])
             assert np.allclose(ref.packed, packed[i], rtol=1e-12), "packed variant mismatch"
         qss.batch_lap_times(track, packed[:64], resolution_m=res)  # warm up (parallel kernel)
-        t_b, laps = median_time(lambda: qss.batch_lap_times(track, packed, resolution_m=res), args.batch_repeat)
+        t_b, laps = median_time(lambda: qss.batch_lap_times(track, packed, resolution_m=res),
+                                args.batch_repeat)
         n_int = len(track.grid(res)[0]) - 1
         row(f"(c) batch {len(packed)} × {name}", "grid qss.batch_lap_times", f"{res} m ({n_int} int.)",
             None, t_b, None, TARGET_BATCH_S)
@@ -309,7 +311,8 @@ def bench_c(args) -> list[str]:
         )
         if qss_exact.supports_exact(base):
             qss_exact.exact_batch_lap_times(track, packed[:64])
-            t_e, laps_e = median_time(lambda: qss_exact.exact_batch_lap_times(track, packed), args.batch_repeat)
+            t_e, laps_e = median_time(lambda: qss_exact.exact_batch_lap_times(track, packed),
+                                      args.batch_repeat)
             row(f"(c) batch {len(packed)} × {name}", "exact_batch_lap_times", "pieces", None, t_e, None,
                 TARGET_BATCH_S)
             fine_err = np.abs(fine - laps_e[:: max(1, len(packed) // args.error_sample)][: args.error_sample])
@@ -332,7 +335,8 @@ def warm_up() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description="QSS speed benchmark (issue 2 §6)")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and 2 000 batch variants")
-    ap.add_argument("--batch-resolution", type=float, default=0.2, help="grid of the batch case [m]")
+    ap.add_argument("--batch-resolution", type=float, default=0.5,
+                    help="grid of the batch case [m] (0.5: qss.batch_lap_times default)")
     ap.add_argument("--variants", dest="n_variants", type=int, default=None, help="batch size (10 000)")
     ap.add_argument("--only", choices=("a", "b", "c"), action="append", help="run only these cases")
     args = ap.parse_args()

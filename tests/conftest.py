@@ -122,3 +122,8 @@ def open_straight(length_m: float):
 def circle_xy(radius_m: float, n: int) -> np.ndarray:
     th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     return np.column_stack([radius_m * np.cos(th), radius_m * np.sin(th)])
+
+
+def assert_one_line(message: str) -> None:
+    """An InputError message is exactly one line (also for line breaks that came from the data)."""
+    assert message and len(message.splitlines()) == 1, repr(message)

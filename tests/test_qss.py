@@ -93,7 +93,9 @@ def test_acceleration_event_paper_car(paper_car):
 # ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("car_name", "corner_mass"), [("ojaswat2020", 320.0), ("ojaswat2020_as_coded", 302.0)])
+@pytest.mark.parametrize(
+    ("car_name", "corner_mass"), [("ojaswat2020", 320.0), ("ojaswat2020_as_coded", 302.0)]
+)
 def test_skidpad_flying_lap_is_length_over_vlim(car_name, corner_mass):
     r = 9.125
     v_lim = math.sqrt(1.0 * 320.0 * 9.81 / (corner_mass / r - 1.0 * 1.2 * 1.2 * 1.0 / 2))
@@ -118,10 +120,25 @@ def test_skidpad_consistent_car_holds_its_ellipse_cap(consistent_car):
     assert res.lap_time_s == pytest.approx(2 * math.pi * 9.125 / cap, rel=1e-9)
 
 
+@pytest.mark.parametrize("ds", [1.0, 0.5, 0.2])
+def test_consistent_car_reaches_and_holds_a_long_arcs_cap(consistent_car, ds):
+    """With the friction ellipse a⁺ drops steeply at the cap; the grid must still reach the cap."""
+    r = 8.9237
+    track = track_from_segments("loop", [straight(150.0), arc(r, 66.0, name="long"), straight(150.0),
+                                         arc(r, 66.0)])
+    res = solve_qss(track, consistent_car, start="flying", resolution_m=ds)
+    cap = float(consistent_car.corner_speed_limit(1 / r))
+    in_arc = (res.s_m >= 150.0) & (res.s_m <= 216.0)
+    np.testing.assert_allclose(res.v_m_s[in_arc], cap, rtol=1e-12)
+    assert res.segments[1].time_s == pytest.approx(66.0 / cap, rel=1e-9)
+
+
 def test_arc_above_critical_radius_is_flat_out(paper_car):
     r_crit = 320.0 / (1.0 * 1.2 * 1.2 / 2)
     assert paper_car.critical_radius_m == pytest.approx(r_crit)
-    big = track_from_segments("big", [straight(300.0), arc(1.2 * r_crit, 100.0, name="fast"), arc(10.0, 20.0)])
+    big = track_from_segments(
+        "big", [straight(300.0), arc(1.2 * r_crit, 100.0, name="fast"), arc(10.0, 20.0)]
+    )
     flat = track_from_segments("flat", [straight(300.0), straight(100.0, name="fast"), arc(10.0, 20.0)])
     a, b = solve_qss(big, paper_car), solve_qss(flat, paper_car)
     fast = a.segments[1]
@@ -132,8 +149,8 @@ def test_arc_above_critical_radius_is_flat_out(paper_car):
     # flat out means exactly like a straight (the paper model has no κ in a⁺)
     assert a.lap_time_s == pytest.approx(b.lap_time_s, rel=1e-12)
     # just inside R_crit the cap is finite and given by the formula
-    inside = solve_qss(track_from_segments("in", [straight(300.0), arc(0.9 * r_crit, 100.0), arc(10.0, 20.0)]),
-                       paper_car)
+    inside_track = track_from_segments("in", [straight(300.0), arc(0.9 * r_crit, 100.0), arc(10.0, 20.0)])
+    inside = solve_qss(inside_track, paper_car)
     assert inside.segments[1].v_cap_m_s == pytest.approx(paper_vlim(0.9 * r_crit), rel=1e-12)
 
 
@@ -162,7 +179,8 @@ def test_braking_distance_is_v1_squared_minus_v2_squared_over_2a(paper_car, ds):
     assert len(zones) == 1
     z = zones[0]
     assert z.corner == "hairpin"
-    assert z.s_end_m == pytest.approx(length, abs=1e-9) and z.corner_entry_m == pytest.approx(length, abs=1e-9)
+    assert z.s_end_m == pytest.approx(length, abs=1e-9)
+    assert z.corner_entry_m == pytest.approx(length, abs=1e-9)
     assert z.v_end_m_s == pytest.approx(v2, rel=1e-12)
     assert z.before_corner_m == pytest.approx(length - z.s_start_m, abs=1e-9)
     # the zone's length is (v1² − v2²)/(2a), to within one grid step
@@ -171,7 +189,8 @@ def test_braking_distance_is_v1_squared_minus_v2_squared_over_2a(paper_car, ds):
     assert -1e-9 <= z.length_m - analytic <= ds * (1 + a_plus / a) + 1e-9
     # inside the zone every node sits exactly on the parabola v² = v2² + 2a (s_end − s)
     inside = (res.s_m > z.s_start_m + 1e-9) & (res.s_m <= z.s_end_m)
-    np.testing.assert_allclose(res.v_m_s[inside] ** 2, v2**2 + 2 * a * (z.s_end_m - res.s_m[inside]), rtol=1e-9)
+    parabola = v2**2 + 2 * a * (z.s_end_m - res.s_m[inside])
+    np.testing.assert_allclose(res.v_m_s[inside] ** 2, parabola, rtol=1e-9)
     # and the braking point is where an independent throttle/brake intersection puts it
     v1, s_brake = _braking_point_by_hand(v2, length, v2, a)
     assert z.s_start_m == pytest.approx(s_brake, abs=ds + 1e-9)
@@ -274,12 +293,18 @@ def test_braking_zones_on_fb2020(car_name):
     assert [b["braking_point_m"] for b in d["braking_zones"]] == [z.s_start_m for z in zones]
 
 
+def segment_rows(track):
+    """A segment track's sections back as file rows."""
+    return [
+        straight(s.length_m, name=s.name) if s.kind == "straight"
+        else arc(s.radius_m, s.length_m, name=s.name)
+        for s in track.sections
+    ]
+
+
 def test_rotating_a_closed_track_does_not_change_the_flying_lap(any_car):
     base = load_track("fb2020_endurance")
-    rows = [
-        straight(s.length_m, name=s.name) if s.kind == "straight" else arc(s.radius_m, s.length_m, name=s.name)
-        for s in base.sections
-    ]
+    rows = segment_rows(base)
     t0 = lap_time(base, any_car, "flying", resolution_m=0.2)
     for k in (1, 9, 17):
         rotated = track_from_segments("rot", rows[k:] + rows[:k])
@@ -289,10 +314,7 @@ def test_rotating_a_closed_track_does_not_change_the_flying_lap(any_car):
 def test_flying_lap_is_the_steady_state_of_consecutive_laps(paper_car):
     """Two laps back to back from rest: the second lap takes the flying-lap time."""
     base = load_track("fb2020_endurance")
-    rows = [
-        straight(s.length_m, name=s.name) if s.kind == "straight" else arc(s.radius_m, s.length_m, name=s.name)
-        for s in base.sections
-    ]
+    rows = segment_rows(base)
     twice = track_from_segments("twice", rows + [{**r, "name": r["name"] + "b"} for r in rows], closed=False)
     res = solve_qss(twice, paper_car, start="standing", resolution_m=0.1)
     # end of lap 1 → end of C21 of lap 2 (the open finish does not brake)
@@ -334,7 +356,8 @@ def test_paper_reproduction_figures(paper_car, as_coded_car):
         assert abs(t - PAPER_LAP_S) / PAPER_LAP_S < 0.06
     # corners held at their (as-coded) cap reproduce the table's times exactly
     segs = {s.name: s for s in solve_qss("fb2020_endurance", as_coded_car).segments}
-    for name, paper_time in (("C1", 1.1242), ("C4", 1.1977), ("C6", 1.3683), ("C13", 1.7145), ("C21", 2.0994)):
+    table = (("C1", 1.1242), ("C4", 1.1977), ("C6", 1.3683), ("C13", 1.7145), ("C21", 2.0994))
+    for name, paper_time in table:
         assert segs[name].time_s == pytest.approx(paper_time, abs=2e-4), name
 
 
@@ -401,9 +424,11 @@ def test_batch_lap_times_equal_lap_time(car_name):
     np.testing.assert_allclose(batch, single, rtol=1e-9)
     assert batch[0] < batch[1] < batch[2]  # heavier is slower
     packed = np.stack([v.packed for v in variants])
-    np.testing.assert_allclose(batch_lap_times("fb2020_endurance", packed, resolution_m=0.5), batch, rtol=1e-12)
+    from_packed = batch_lap_times("fb2020_endurance", packed, resolution_m=0.5)
+    np.testing.assert_allclose(from_packed, batch, rtol=1e-12)
     std = batch_lap_times("acceleration", variants, resolution_m=0.5)
-    np.testing.assert_allclose(std, [lap_time("acceleration", v, resolution_m=0.5) for v in variants], rtol=1e-9)
+    single_std = [lap_time("acceleration", v, resolution_m=0.5) for v in variants]
+    np.testing.assert_allclose(std, single_std, rtol=1e-9)
 
 
 def test_result_lookup_and_dict(paper_car):
@@ -411,7 +436,8 @@ def test_result_lookup_and_dict(paper_car):
     np.testing.assert_array_equal(res.speed_at(res.s_m[:-1]), res.v_m_s[:-1])
     np.testing.assert_array_equal(res.time_at(res.s_m[:-1]), res.t_s[:-1])
     assert float(res.time_at(res.track.length_m - 1e-9)) == pytest.approx(res.lap_time_s, rel=1e-9)
-    assert float(res.speed_at(res.track.length_m + 12.3)) == pytest.approx(float(res.speed_at(12.3)), rel=1e-12)
+    wrapped = float(res.speed_at(res.track.length_m + 12.3))
+    assert wrapped == pytest.approx(float(res.speed_at(12.3)), rel=1e-12)
     d = res.to_dict()
     text = json.dumps(d, allow_nan=False)  # inf caps become null: strict JSON
     back = json.loads(text)

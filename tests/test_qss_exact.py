@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import integrate, optimize
 
 import fs_lap_env as fl
@@ -102,6 +104,32 @@ def test_generated_track_matches_grid():
         assert abs(qss.lap_time(track, preset, resolution_m=5.0) - exact) < 1.0
 
 
+segment = st.one_of(
+    st.builds(lambda length: {"type": "straight", "length_m": length}, st.floats(1.0, 300.0)),
+    st.builds(lambda r, length: {"type": "arc", "radius_m": r, "length_m": length},
+              st.floats(3.0, 800.0), st.floats(1.0, 200.0)),
+)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(segment, min_size=1, max_size=10), st.sampled_from(PAPER_PRESETS),
+       st.sampled_from(["flying", "standing"]), st.integers(0, 9))
+def test_random_tracks_match_grid(rows, preset, start, shift):
+    veh = fl.load_vehicle(preset)
+    track = track_from_segments("random", rows)
+    sol = exact_solution(track, veh, start)
+    grid = qss.lap_time(track, veh, start, resolution_m=0.02)
+    # The grid's error comes from kinks met inside intervals: a few per segment.
+    assert abs(grid - sol.lap_time_s) < 2e-5 * (1 + len(rows))
+    assert sol.lap_time_s >= track.length_m / veh.top_speed() * (1 - 1e-12)
+    assert np.all(np.diff(sol.t_s) > 0)
+    if start == "flying":
+        assert sol.v_m_s[0] == sol.v_m_s[-1]
+        k = shift % len(rows)
+        rotated = track_from_segments("rotated", rows[k:] + rows[:k])
+        assert exact_lap_time(rotated, veh) == pytest.approx(sol.lap_time_s, rel=1e-11)
+
+
 # ---------------------------------------------------------------------------
 # Analytic cases
 # ---------------------------------------------------------------------------
@@ -158,7 +186,7 @@ def _standing_run_by_quadrature(veh, distance):
                               epsabs=0.0, epsrel=1e-12, limit=400)[0]
 
     v_top = veh.top_speed()
-    v_end = optimize.brentq(lambda v: dist(v) - distance, 1e-6, v_top * (1 - 1e-12), xtol=1e-15, rtol=1e-15)
+    v_end = optimize.brentq(lambda v: dist(v) - distance, 1e-6, v_top * (1 - 1e-6), xtol=1e-14, rtol=1e-14)
     pts = [b for b in bands if b < v_end]
     t = integrate.quad(lambda v: 1.0 / accel_by_hand(veh, v), 0.0, v_end, points=pts or None,
                        epsabs=0.0, epsrel=1e-12, limit=400)[0]

@@ -8,7 +8,7 @@ import string
 import numpy as np
 import pytest
 import yaml
-from conftest import arc, circle_xy, paper_vlim, straight, write
+from conftest import arc, assert_one_line, circle_xy, paper_vlim, straight, write
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -44,6 +44,19 @@ PAPER_TABLE = [
 
 def test_shipped_tracks_are_listed():
     assert {"fb2020_endurance", "acceleration", "skidpad"} <= set(track_names())
+
+
+@pytest.mark.parametrize("name", track_names())
+def test_every_shipped_track_loads_and_solves(name, paper_car, consistent_car):
+    track = load_track(name)
+    assert track.name == name
+    assert math.isfinite(track.length_m) and track.length_m > 0
+    assert np.all(np.diff(track.piece_s_m) > 0) and np.all(np.isfinite(track.piece_kappa))
+    assert track.min_radius_m >= paper_car.min_turn_radius_m
+    for car in (paper_car, consistent_car):
+        res = solve_qss(track, car, resolution_m=0.5)
+        assert res.start == track.default_start
+        assert math.isfinite(res.lap_time_s) and res.lap_time_s > 0
 
 
 def test_fb2020_is_the_papers_table():
@@ -199,7 +212,7 @@ def test_bad_segment_names_file_row_and_field(tmp_path, fmt, bad, words):
     assert "segment 3" in msg
     for w in words:
         assert w in msg
-    assert "\n" not in msg
+    assert_one_line(msg)
 
 
 @pytest.mark.parametrize(
@@ -218,8 +231,10 @@ def test_bad_segment_names_file_row_and_field(tmp_path, fmt, bad, words):
         ("segments_mapping.yaml", "name: t\nsegments: {a: 1}\n", ["segments"]),
         ("segment_scalar.yaml", "name: t\nsegments: [{type: straight, length_m: 5}, 7]\n",
          ["segment 2", "mapping"]),
-        ("bad_start.yaml", "name: t\nstart: sideways\nsegments: [{type: straight, length_m: 5}]\n", ["start"]),
-        ("bad_closed.yaml", "name: t\nclosed: maybe\nsegments: [{type: straight, length_m: 5}]\n", ["closed"]),
+        ("bad_start.yaml", "name: t\nstart: sideways\nsegments: [{type: straight, length_m: 5}]\n",
+         ["start"]),
+        ("bad_closed.yaml", "name: t\nclosed: maybe\nsegments: [{type: straight, length_m: 5}]\n",
+         ["closed"]),
         ("int_key.yaml", "name: t\n1: 2\nsegments: [{type: straight, length_m: 5}]\n", ["1"]),
         ("int_key_segment.yaml", "name: t\nsegments: [{type: straight, length_m: 5, 3: 4}]\n",
          ["segment 1", "3"]),
@@ -241,7 +256,7 @@ def test_bad_track_files(tmp_path, name, text, words):
     assert str(path) in msg
     for w in words:
         assert w in msg
-    assert "\n" not in msg
+    assert_one_line(msg)
 
 
 def test_unknown_track_and_missing_file(tmp_path):
@@ -258,6 +273,19 @@ def test_segment_list_must_be_a_non_empty_list():
     for bad in ([], (), {}, "S1", 5, None):
         with pytest.raises(InputError, match="segments"):
             track_from_segments("t", bad)
+
+
+def test_line_breaks_in_the_data_keep_the_message_on_one_line(tmp_path):
+    for segments in ([{"\n": None}], [straight(5.0, name="a\nb"), straight(5.0, name="a\nb")],
+                     [{"type": "arc\r\n", "length_m": 1.0}]):
+        with pytest.raises(InputError) as err:
+            track_from_segments("t", segments)
+        assert_one_line(str(err.value))
+    path = write(tmp_path / "key.yaml", 'name: t\nsegments: [{type: straight, length_m: 5, "x\\ny": 1}]\n')
+    with pytest.raises(InputError) as err:
+        load_track(path)
+    assert_one_line(str(err.value))
+    assert "segment 1" in str(err.value) and "x\\ny" in str(err.value)
 
 
 def test_radius_below_the_cars_minimum_is_refused_at_solve(paper_car):
@@ -316,7 +344,7 @@ def test_garbage_segments_give_track_or_input_error(segments):
     try:
         track = track_from_segments("garbage", segments)
     except InputError as err:
-        assert "\n" not in str(err)
+        assert_one_line(str(err))
         return
     _check_valid(track)
 
@@ -336,7 +364,8 @@ def test_garbage_yaml_file_gives_track_or_input_error(tmp_path, data):
     try:
         track = load_track(path)
     except InputError as err:
-        assert str(path) in str(err) and "\n" not in str(err)
+        assert str(path) in str(err)
+        assert_one_line(str(err))
         return
     _check_valid(track)
 
@@ -349,7 +378,8 @@ def test_garbage_text_file_gives_track_or_input_error(tmp_path, text, fmt):
     try:
         track = load_track(path)
     except InputError as err:
-        assert str(path) in str(err) and "\n" not in str(err)
+        assert str(path) in str(err)
+        assert_one_line(str(err))
         return
     _check_valid(track)
 
@@ -391,7 +421,7 @@ def test_bad_csv_names_file_row_and_field(tmp_path, text, words):
     assert str(path) in msg
     for w in words:
         assert w in msg
-    assert "\n" not in msg
+    assert_one_line(msg)
 
 
 def test_unreadable_csv(tmp_path):
@@ -457,7 +487,8 @@ def test_garbage_csv_gives_track_or_input_error(tmp_path, rows, header):
     try:
         track = load_track(path)
     except InputError as err:
-        assert str(path) in str(err) and "\n" not in str(err)
+        assert str(path) in str(err)
+        assert_one_line(str(err))
         return
     assert isinstance(track, Track)
     assert track.length_m > 0 and np.all(np.diff(track.piece_s_m) > 0)

@@ -10,12 +10,15 @@ import yaml
 from conftest import (
     CONSISTENT_POWER_W,
     PAPER,
+    assert_one_line,
     consistent_accel_straight,
     consistent_bands,
     paper_accel,
     paper_vlim,
     write,
 )
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from fs_lap_env._resources import data_dir
@@ -118,7 +121,8 @@ def test_paper_braking_and_coasting(paper_car):
     v = SPEEDS
     np.testing.assert_array_equal(paper_car.decel_max(v, 0.1), np.full_like(v, PAPER["brake"]))
     p = PAPER
-    coast = (0.5 * p["rho"] * p["cd_a"] * v**2 + p["c_rr"] * (p["m"] * p["g"] + 0.5 * p["rho"] * p["cl_a"] * v**2)) / p["m"]
+    normal = p["m"] * p["g"] + 0.5 * p["rho"] * p["cl_a"] * v**2
+    coast = (0.5 * p["rho"] * p["cd_a"] * v**2 + p["c_rr"] * normal) / p["m"]
     np.testing.assert_allclose(paper_car.coast_decel(v), coast, rtol=1e-13)
 
 
@@ -199,7 +203,8 @@ def test_consistent_straight_accel_matches_hand_formula(consistent_car):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     # rev limiter: above the top gear's band only resistance acts
     v = consistent_bands()[-1] + 1.0
-    assert float(consistent_car.accel_max(v)) == pytest.approx(-float(consistent_car.coast_decel(v)), rel=1e-12)
+    coast = float(consistent_car.coast_decel(v))
+    assert float(consistent_car.accel_max(v)) == pytest.approx(-coast, rel=1e-12)
 
 
 def test_consistent_respects_power_and_grip(consistent_car):
@@ -322,7 +327,7 @@ def test_bad_value_is_refused(tmp_path, field, value):
     msg = str(err.value)
     assert str(path) in msg
     assert field in msg
-    assert "\n" not in msg
+    assert_one_line(msg)
 
 
 def test_unknown_key_is_refused(tmp_path):
@@ -382,7 +387,7 @@ def test_bad_vehicle_files(tmp_path, name, content, expect):
     with pytest.raises(InputError) as err:
         load_vehicle(path)
     assert str(path) in str(err.value) and expect in str(err.value)
-    assert "\n" not in str(err.value)
+    assert_one_line(str(err.value))
 
 
 def test_vehicle_file_that_is_a_directory(tmp_path):
@@ -396,3 +401,34 @@ def test_unknown_preset_and_missing_file(tmp_path):
         load_vehicle("no_such_car")
     with pytest.raises(InputError, match="not found"):
         load_vehicle(tmp_path / "absent.yaml")
+
+
+# ---------------------------------------------------------------------------
+# Property: a damaged vehicle file gives a VehicleParams or an InputError, nothing else
+# ---------------------------------------------------------------------------
+
+_junk = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=6), st.lists(st.one_of(st.floats(-5, 60), st.text(max_size=3)), max_size=7),
+    st.dictionaries(st.text(max_size=4), st.integers(), max_size=2),
+)
+_fields = sorted(set(paper_fields()) - {"sources"}) + ["redline_rpm", "power_cap_w", "corner_mass_kg", "bogus"]
+
+
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.dictionaries(st.sampled_from(_fields), _junk, max_size=4), st.sets(st.sampled_from(_fields), max_size=2))
+def test_damaged_vehicle_file_gives_params_or_input_error(tmp_path, changes, dropped):
+    data = {k: v for k, v in paper_fields().items() if k not in dropped}
+    data.update(changes)
+    path = tmp_path / "damaged.yaml"
+    path.write_text(yaml.safe_dump(data, allow_unicode=True))
+    try:
+        car = load_vehicle(path)
+    except InputError as err:
+        assert str(path) in str(err)
+        assert_one_line(str(err))
+        return
+    assert isinstance(car, VehicleParams)
+    v = np.array([0.0, 5.0, 20.0, 40.0])
+    assert np.all(np.isfinite(car.accel_max(v))) and np.all(car.decel_max(v) > 0)
+    assert np.all(car.corner_speed_limit(1 / np.array([3.0, 30.0])) > 0)

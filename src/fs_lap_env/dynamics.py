@@ -45,7 +45,8 @@ OUT_CRASHED = 3  # 1.0 when the excess passed the tolerance (terminate mode)
 OUT_DT = 4  # time elapsed in the step [s] (less than dt when finishing)
 OUT_DQSS = 5  # QSS time for the distance covered in the step [s]
 OUT_DS = 6  # distance covered [m]
-N_OUT = 7
+OUT_STALLED = 7  # 1.0 when the car fell below the stall speed (ends the episode like a crash)
+N_OUT = 8
 
 # Configuration vector.
 CF_DT = 0
@@ -62,24 +63,24 @@ CF_CRASH = 10  # penalty for leaving the track [s]
 CF_PROGRESS_QSS = 11  # 1.0: progress measured in QSS time; 0.0: distance × QSS lap / L
 CF_LAPFRAC = 12  # 1.0: observe lap fraction
 CF_PRIV = 13  # 1.0: observe the QSS speed (privileged)
-N_CFG = 14
+CF_STALL = 14  # stall fraction: v below this × the QSS speed ends the episode (0: off)
+N_CFG = 15
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)
+MARGIN_GAIN = 10.0  # margin to the cap observed as 10 × (v_lim − v) / v_lim, clipped to ±1
 N_BASE_OBS = 5  # v, cap here, margin, braking need, gear
 
 
 @njit(cache=True, inline="always")
-def _qss_time(pos, piece, laps, qss_t, piece_grid, lap):
-    """QSS time to reach position ``pos`` in piece ``piece`` on lap ``laps`` (0-based) [s].
+def _grid_value(pos, piece, values, piece_grid):
+    """``values`` (on the QSS grid) at position ``pos`` in piece ``piece``, linear between nodes.
 
-    ``piece_grid[j] = (first node, node count, spacing)`` of piece j on the QSS grid, so the
-    look-up is O(1); time is linear between grid nodes.
+    ``piece_grid[j] = (first node, node count, spacing, start)`` of piece j on the QSS
+    grid, so the look-up is O(1).
     """
-    first = piece_grid[piece, 0]
     count = piece_grid[piece, 1]
-    h = piece_grid[piece, 2]
-    x = (pos - piece_grid[piece, 3]) / h
+    x = (pos - piece_grid[piece, 3]) / piece_grid[piece, 2]
     if x < 0.0:
         x = 0.0
     if x > count:
@@ -87,9 +88,8 @@ def _qss_time(pos, piece, laps, qss_t, piece_grid, lap):
     m = int(x)
     if m >= int(count):
         m = int(count) - 1
-    f = x - m
-    n0 = int(first) + m
-    return laps * lap + qss_t[n0] + f * (qss_t[n0 + 1] - qss_t[n0])
+    n0 = int(piece_grid[piece, 0]) + m
+    return values[n0] + (x - m) * (values[n0 + 1] - values[n0])
 
 
 @njit(cache=True, inline="always")
@@ -220,7 +220,8 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
                 scratch):
     """Write car ``b``'s observation vector (float32) into row ``b`` of ``obs``.
 
-    Layout: [v, cap here, cap − v, braking need, gear, preview caps…, (lap fraction), (QSS v)],
+    Layout: [v, cap here, margin 10 (cap − v)/cap, braking need, gear, preview caps…,
+    (lap fraction), (QSS v)],
     speeds divided by cfg[CF_VSCALE]. One walk over the pieces ahead, merged with the
     preview intervals (each piece updates only the intervals it overlaps).
     """
@@ -273,7 +274,9 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
         obs[b, N_BASE_OBS + k] = mins[k] * inv_vs
     obs[b, 0] = v * inv_vs
     obs[b, 1] = min(cap_here, capc) * inv_vs
-    obs[b, 2] = (min(cap_here, capc) - v) * inv_vs
+    cap_obs = min(cap_here, capc)
+    margin = MARGIN_GAIN * (cap_obs - v) / cap_obs if cap_obs > 0.0 else -1.0
+    obs[b, 2] = min(max(margin, -1.0), 1.0)
     obs[b, 3] = min(need, NEED_CLIP)
     obs[b, 4] = (gear_index(v, p) + 1.0) / p[P_NGEARS]
     m = N_BASE_OBS + nprev
@@ -294,12 +297,18 @@ def _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s,
     if cfg[CF_PROGRESS_QSS] > 0.5:
         x_abs = states[b, ST_START] + states[b, ST_TRAV]
         laps = math.floor((x_abs - states[b, ST_POS]) / length + 0.5)
-        qt = _qss_time(states[b, ST_POS], int(states[b, ST_PIECE]), laps, qss_t, piece_grid, lap)
+        qt = laps * lap + _grid_value(states[b, ST_POS], int(states[b, ST_PIECE]), qss_t, piece_grid)
         dq = qt - states[b, ST_QT]
         states[b, ST_QT] = qt
     else:
         dq = outs[b, OUT_DS] * lap / length
     outs[b, OUT_DQSS] = dq
+    outs[b, OUT_STALLED] = 0.0
+    if cfg[CF_STALL] > 0.0 and outs[b, OUT_CRASHED] < 0.5 and outs[b, OUT_FINISHED] < 0.5:
+        v_ref = _grid_value(states[b, ST_POS], int(states[b, ST_PIECE]), qss_v, piece_grid)
+        if states[b, ST_V] < cfg[CF_STALL] * v_ref:
+            outs[b, OUT_STALLED] = 1.0
+            outs[b, OUT_CRASHED] = 1.0
     rewards[b] = (dq - outs[b, OUT_DT] - cfg[CF_W_OVER] * outs[b, OUT_EXCESS]
                   - cfg[CF_CRASH] * outs[b, OUT_CRASHED])
     observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,

@@ -43,6 +43,7 @@ class LapConfig:
     random_start: bool = False
     random_start_speed: tuple[float, float] = (0.5, 1.0)
     time_limit_factor: float = 3.0
+    stall_fraction: float = 0.0
     qss_resolution_m: float = 0.05
 
     def validated(self) -> "LapConfig":
@@ -72,6 +73,8 @@ class LapConfig:
         lo, hi = self.random_start_speed
         if not (0 <= lo <= hi <= 1.5):
             raise bad("random_start_speed", "0 ≤ low ≤ high ≤ 1.5 (× QSS speed)", self.random_start_speed)
+        if not (0 <= self.stall_fraction < 1):
+            raise bad("stall_fraction", "0 ≤ fraction < 1 (× QSS speed; 0 turns it off)", self.stall_fraction)
         if not (self.time_limit_factor > 1):
             raise bad("time_limit_factor", "> 1 (× QSS lap time)", self.time_limit_factor)
         return self
@@ -115,6 +118,7 @@ class LapEngine:
         cfg[dyn.CF_PROGRESS_QSS] = float(config.progress_reward == "qss_time")
         cfg[dyn.CF_LAPFRAC] = float(config.observe_lap_fraction)
         cfg[dyn.CF_PRIV] = float(config.privileged_qss)
+        cfg[dyn.CF_STALL] = config.stall_fraction
         cfg.flags.writeable = False
         self.cfg = cfg
         if not tr.closed and config.laps != 1:
@@ -129,8 +133,8 @@ class LapEngine:
     # -- spaces ------------------------------------------------------------
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         n_prev = len(self.preview_m)
-        low = np.concatenate([[0.0, 0.0, -2.0, 0.0, 0.0], np.zeros(n_prev)])
-        high = np.concatenate([[2.0, dyn.CAP_CLIP, dyn.CAP_CLIP, dyn.NEED_CLIP, 1.0],
+        low = np.concatenate([[0.0, 0.0, -1.0, 0.0, 0.0], np.zeros(n_prev)])
+        high = np.concatenate([[2.0, dyn.CAP_CLIP, 1.0, dyn.NEED_CLIP, 1.0],
                                np.full(n_prev, dyn.CAP_CLIP)])
         if self.config.observe_lap_fraction:
             low, high = np.append(low, 0.0), np.append(high, 1.0)
@@ -253,7 +257,7 @@ class FSLapEnv(gym.Env):
     |-----|-------------|-----|-----|
     | 0 | speed v / v_top | 0 | 2 |
     | 1 | corner cap here v_lim / v_top (flat out reads 1.5) | 0 | 1.5 |
-    | 2 | margin (v_lim − v) / v_top | −2 | 1.5 |
+    | 2 | margin to the cap 10 (v_lim − v) / v_lim, clipped (−0.1: 1 % over the cap) | −1 | 1 |
     | 3 | braking need: max over caps ahead of (v² − v_lim²) / (2 d a⁻(v)), 1 = brake fully now | 0 | 3 |
     | 4 | gear / number of gears | 0 | 1 |
     | 5… | preview: lowest cap in each interval (d_{k−1}, d_k] ahead, d = preview_m | 0 | 1.5 |
@@ -290,6 +294,9 @@ class FSLapEnv(gym.Env):
     the cap by more than ``overspeed_tolerance`` anywhere on a step's path: it leaves the
     track. Below the tolerance (or always, with ``overspeed="penalty"``) the tyres slide:
     the excess is penalised and scrubbed back to the cap, so it never buys time.
+    With ``stall_fraction`` > 0 a car slower than that fraction of the QSS speed has stalled,
+    which ends the episode with the crash penalty: a training aid that removes the refuge of
+    stopping before a corner (off by default).
     Truncation: the lap clock passes ``time_limit_factor`` × the QSS lap time.
 
     ## Arguments
@@ -324,6 +331,7 @@ class FSLapEnv(gym.Env):
     | random_start | False | uniform start position and speed |
     | random_start_speed | (0.5, 1.0) | start speed range × QSS speed |
     | time_limit_factor | 3.0 | truncation at this × QSS lap time |
+    | stall_fraction | 0.0 | end the episode (as leaving the track) when v < this × QSS speed; 0: off |
     | render_mode | None | "rgb_array" or "human" |
 
     ## Vectorized environment
@@ -426,6 +434,7 @@ class FSLapEnv(gym.Env):
             info["lap"] = {
                 "finished": finished,
                 "crashed": crashed,
+                "stalled": out[dyn.OUT_STALLED] > 0.5,
                 "lap_time_s": st[dyn.ST_T] if finished else math.nan,
                 "qss_lap_time_s": qss_total,
                 "ratio_to_qss": st[dyn.ST_T] / qss_total

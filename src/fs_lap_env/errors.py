@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 
+# Line breaks that may arrive inside user data (a key or name read from a file),
+# escaped so that the message always stays on one line.
+_LINE_BREAKS = {ord(c): repr(c)[1:-1] for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"}
+
+
 class InputError(ValueError):
     """A bad vehicle, track or argument; the message names the file, row and field.
 
     The CLI prints ``str(error)`` on one line and exits non-zero, with no traceback.
     """
+
+    def __init__(self, message: object = "", *args: object) -> None:
+        super().__init__(str(message).translate(_LINE_BREAKS), *args)
 
 
 def format_pydantic_error(exc: Exception, source: str, row: str | None = None) -> str:

@@ -63,6 +63,12 @@ def _heun(w: float, kappa: float, ds: float, p: np.ndarray, braking: bool) -> fl
         w1 = 0.0
     v1 = math.sqrt(w1)
     k2 = 2.0 * (decel_max(v1, kappa, p) if braking else accel_max(v1, kappa, p))
+    if k1 > 0.0 and k2 < 0.0:
+        # The step crosses an equilibrium a⁺ = 0 (with the friction ellipse: the corner cap,
+        # where a⁺ falls steeply). The exact w rises monotonically towards it; Heun's
+        # average would stall at a spurious fixed point below it, so take the Euler step,
+        # which the caller clips to the cap.
+        return w1
     out = w + 0.5 * ds * (k1 + k2)
     return out if out > 0.0 else 0.0
 

@@ -33,8 +33,9 @@ For such a car the QSS optimum has no resolution:
 * Nodes sit on the piece boundaries; a node's cap is the lower of its two pieces' caps.
   Forward and backward passes over the nodes are those of the grid solver
   (:mod:`fs_lap_env.qss`) with one exact step per piece. A flying (periodic) lap starts
-  both passes at the node with the lowest cap (iterated lap after lap to the fixed point
-  if the car cannot reach it); with no finite cap at all it is the drag-limited top speed.
+  both passes at the node with the lowest cap, or at the top speed where that is lower
+  (no finite cap, or all caps above it), iterated lap after lap to the fixed point if the
+  car cannot reach it.
 
 Everything is compiled with numba (``cache=True``). The grid solver converges to these
 values as its resolution shrinks (``tests/test_qss_exact.py``).
@@ -50,7 +51,8 @@ import numpy as np
 from numba import njit, prange
 
 from fs_lap_env.errors import InputError
-from fs_lap_env.track import Track, load_track
+from fs_lap_env.qss import _resolve
+from fs_lap_env.track import Track
 from fs_lap_env.vehicle import (
     MAX_GEARS,
     N_PARAMS,
@@ -378,10 +380,10 @@ def _solve(piece_len, piece_kappa, p, closed, standing, wf, wb, tp, wpeak, xbrak
         for j in range(K):
             if node[j] < node[k0]:
                 k0 = j
-        w0 = node[k0]
-        top = _top_speed2(nb, hi2, alpha, beta, floor)
-        if not math.isfinite(w0):
-            w0 = top
+        # The lap cannot start faster than the car can drive (as in qss._passes): where the
+        # lowest cap is above the top speed, or there is no cap, start from the top speed.
+        # Without this a floored a⁺ (the paper's) would "hold" any cap speed above it.
+        w0 = min(node[k0], _top_speed2(nb, hi2, alpha, beta, floor))
         for _lap in range(1000):
             w = w0
             wf[k0] = w
@@ -480,8 +482,6 @@ def _pieces(track: Track) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _prepare(track, vehicle, start):
-    from fs_lap_env.qss import _resolve
-
     track, vehicle, start = _resolve(track, vehicle, start)
     p = vehicle.packed
     _require_exact(p, vehicle.name)
@@ -572,8 +572,6 @@ def exact_lap_time(track: Track | str, vehicle: VehicleParams | str, start: str 
 def exact_batch_lap_times(track: Track | str, packed: np.ndarray, start: str | None = None) -> np.ndarray:
     """Exact lap times [s] of many band-affine variants, an (n, N_PARAMS) array of packed
     vectors (see ``VehicleParams.packed``), in parallel over the CPU cores."""
-    from fs_lap_env.qss import _resolve
-
     packed = np.ascontiguousarray(packed, dtype=float)
     if packed.ndim != 2 or packed.shape[1] != N_PARAMS:
         raise InputError(f"packed vehicles must be an (n, {N_PARAMS}) array, got shape {packed.shape}")

@@ -93,7 +93,7 @@ def plot_comparison(qss: "QSSResult", agent_s: np.ndarray, agent_v: np.ndarray,
         ax.scatter(sa, va, marker="^", color="tab:orange", s=36, zorder=6, edgecolors="k",
                    linewidths=0.4, label="agent braking point")
     ax.set_xlabel("")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title or f"{qss.track.name} · {qss.vehicle.name}: agent against the QSS optimum")
     # Time delta: agent time minus QSS time at the same distance.
     t_agent = np.interp(qss.s_m, agent_s, _cumulative_time(agent_s, agent_v))

@@ -79,6 +79,7 @@ class _Batch:
         return {
             "finished": finished,
             "crashed": crashed,
+            "stalled": bool(out[dyn.OUT_STALLED] > 0.5),
             "lap_time_s": float(st[dyn.ST_T]) if finished else math.nan,
             "qss_lap_time_s": qss_total,
             "ratio_to_qss": float(st[dyn.ST_T]) / qss_total
@@ -191,10 +192,10 @@ class FSLapSB3VecEnv(_SB3VecEnv):
         low, high = self.engine.observation_bounds()
         obs_space = spaces.Box(low, high, dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.render_mode = None
         super().__init__(num_envs, obs_space, act_space)
         self._seed = seed
         self._actions = None
-        self.render_mode = None
 
     def reset(self):
         self._batch.seed(self._seed)

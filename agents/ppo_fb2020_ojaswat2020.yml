@@ -1,0 +1,28 @@
+# PPO for the paper's car (ojaswat2020) on fb2020_endurance.
+# RL Zoo hyperparameter format: the top-level key is the env id; `fs_lap_env` holds our own
+# settings (RL Zoo reads only the env-id section).
+FSLap-v0:
+  n_envs: 32
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+fs_lap_env:
+  env_kwargs:
+    track: fb2020_endurance
+    vehicle: ojaswat2020
+    random_start: true
+    overspeed: penalty
+    overspeed_weight: 0.5
+    stall_fraction: 0.3
+  eval_kwargs: {overspeed: terminate, stall_fraction: 0.0}
+  seed: 0
+  eval_freq: 50000
+  checkpoint_freq: 250000

@@ -1,0 +1,77 @@
+"""Reference and baseline drivers, all with the ``predict(obs, deterministic)`` interface of SB3.
+
+* ``QSSReferenceAgent``: full throttle, brakes at the QSS braking points, holds the caps:
+  each step, the largest pedal that keeps the car under the QSS braking envelope over the
+  whole step (bisection on the env's own dynamics). It measures the time-step floor.
+* ``RandomAgent``: uniform random pedal.
+* ``ConstantSpeedAgent``: cautious: holds a constant speed no higher than the lowest corner
+  cap of the track (so it can never overspeed), using the same bisection.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fs_lap_env import dynamics as dyn
+from fs_lap_env.env import FSLapEnv
+
+
+class _EnvBound:
+    """A driver that reads the env's true state (a reference, not a learner)."""
+
+    def __init__(self, env: Any):
+        self.env: FSLapEnv = env.unwrapped
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        return self.act(), state
+
+
+class QSSReferenceAgent(_EnvBound):
+    def act(self) -> np.ndarray:
+        return self.env.reference_action()
+
+
+class RandomAgent:
+    def __init__(self, env: Any, seed: int | None = None):
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def predict(self, obs: np.ndarray, state=None, episode_start=None, deterministic: bool = True):
+        return self.space.sample(), state
+
+
+class ConstantSpeedAgent(_EnvBound):
+    """Holds ``fraction`` × the lowest cap on the track (default 0.98)."""
+
+    def __init__(self, env: Any, fraction: float = 0.98):
+        super().__init__(env)
+        e = self.env.engine
+        target = fraction * float(np.min(e.piece_cap))
+        self._env_s = e.qss_s
+        self._env_v = np.minimum(e.brake_env_v, target)
+
+    def act(self) -> np.ndarray:
+        e = self.env.engine
+        out = np.empty(1)
+        dyn.reference_pedals(self.env._states, e.cfg, e.piece_s, e.piece_kappa, e.piece_cap, e.p,
+                             self._env_s, self._env_v, 1e-4, out)
+        return out.astype(np.float32)
+
+
+def run_episode(env: FSLapEnv, agent: Any, options: dict | None = None, seed: int | None = None,
+                deterministic: bool = True) -> dict[str, Any]:
+    """Drive one episode; returns the final ``info['lap']``, the return and the trace."""
+    obs, info = env.reset(seed=seed, options=options)
+    done = False
+    total = 0.0
+    while not done:
+        action, _ = agent.predict(obs, deterministic=deterministic)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        done = terminated or truncated
+    lap = dict(info["lap"])
+    lap["return"] = total
+    lap["truncated"] = bool(truncated)
+    return {"lap": lap, "trace": env.unwrapped.trace()}

@@ -1,0 +1,241 @@
+"""``fs-lap train | evaluate | compare``: the RL side of the command line.
+
+A shipped agent is a folder (e.g. ``agents/fb2020_ojaswat2020``) with ``model.zip``,
+``record.json`` (config, seed, steps, wall time, evaluation lap, ratio to QSS, overspeed
+events, reproducing command), ``eval.csv`` and ``learning_curve.png``. ``--agent`` takes
+such a folder, a model ``.zip`` (with ``--config``), or ``qss-reference`` (the QSS-following
+reference driver) / ``cautious`` (constant speed) as baselines.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+from fs_lap_env.errors import InputError
+
+BASELINES = ("qss-reference", "cautious", "random")
+
+
+def add_commands(sub) -> None:
+    tr = sub.add_parser("train", help="train PPO on the batched env (checkpoints, eval, resume)")
+    tr.add_argument("--config", required=True, help="agent config YAML (RL Zoo format), e.g. agents/ppo_fb2020_ojaswat2020.yml")
+    tr.add_argument("--run-dir", required=True, help="folder for checkpoints, TensorBoard logs, eval.csv")
+    tr.add_argument("--steps", type=float, default=None, help="total env steps (default: the config's n_timesteps)")
+    tr.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --run-dir")
+    tr.add_argument("--ship", metavar="DIR", help="copy the best model and its record into DIR (e.g. agents/NAME)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("evaluate", help="one deterministic lap: lap time, ratio to QSS, overspeed, segment times")
+    _agent_args(ev)
+    ev.add_argument("--json", action="store_true", help="print machine-readable results")
+    ev.set_defaults(func=_cmd_evaluate)
+
+    cp = sub.add_parser("compare", help="agent against the QSS: braking points, apex speeds, time lost, plot")
+    _agent_args(cp)
+    cp.add_argument("--plot", metavar="FILE.png", help="speed against distance, agent and QSS, braking points")
+    cp.add_argument("--json", metavar="FILE.json", nargs="?", const="-", help="write JSON (to stdout with no file)")
+    cp.add_argument("--csv", metavar="FILE.csv", help="write the tables as CSV")
+    cp.add_argument("--brake-threshold", type=float, default=0.0,
+                    help="pedal below this counts as braking (default 0: more than coasting)")
+    cp.set_defaults(func=_cmd_compare)
+
+
+def _agent_args(p) -> None:
+    p.add_argument("--agent", default="agents/fb2020_ojaswat2020",
+                   help="shipped agent folder, a model .zip, or one of: " + ", ".join(BASELINES))
+    p.add_argument("--config", help="agent config YAML for a bare model .zip (env settings)")
+    p.add_argument("--track", help="override the track (default: the agent's)")
+    p.add_argument("--vehicle", help="override the vehicle (default: the agent's)")
+
+
+def load_agent(agent: str, config: str | None, track: str | None, vehicle: str | None):
+    """(predict-able agent or None for a baseline name, eval env kwargs, label)."""
+    from fs_lap_env.training import load_agent_config
+
+    overrides = {k: v for k, v in (("track", track), ("vehicle", vehicle)) if v}
+    if agent in BASELINES:
+        kwargs = {"track": "fb2020_endurance", "vehicle": "ojaswat2020"}
+        if config:
+            kwargs = load_agent_config(config).eval_env_kwargs
+        kwargs.update(overrides)
+        return None, kwargs, agent
+    path = Path(agent)
+    if path.is_dir():
+        rec_path, model_path = path / "record.json", path / "model.zip"
+        if not model_path.exists() or not rec_path.exists():
+            raise InputError(f"{path}: not an agent folder (needs model.zip and record.json)")
+        kwargs = dict(json.loads(rec_path.read_text())["eval_env_kwargs"])
+    elif path.suffix == ".zip" and path.exists():
+        if not config:
+            raise InputError(f"{path}: a bare model needs --config for its env settings")
+        model_path = path
+        kwargs = load_agent_config(config).eval_env_kwargs
+    else:
+        raise InputError(f"agent '{agent}': no such folder or model file (or one of {', '.join(BASELINES)})")
+    kwargs.update(overrides)
+    from stable_baselines3 import PPO
+
+    model = PPO.load(model_path, device="cpu")
+    return model, kwargs, path.name if path.is_dir() else path.stem
+
+
+def drive(agent: str, config: str | None = None, track: str | None = None, vehicle: str | None = None):
+    """One deterministic lap: (env, result dict with 'lap' and 'trace', label)."""
+    import torch
+
+    from fs_lap_env.agents import ConstantSpeedAgent, QSSReferenceAgent, RandomAgent, run_episode
+    from fs_lap_env.env import FSLapEnv
+
+    torch.set_num_threads(1)
+    model, kwargs, label = load_agent(agent, config, track, vehicle)
+    env = FSLapEnv(**kwargs)
+    if model is None:
+        model = {"qss-reference": QSSReferenceAgent, "cautious": ConstantSpeedAgent,
+                 "random": lambda e: RandomAgent(e, seed=0)}[agent](env)
+    elif env.observation_space.shape != model.observation_space.shape:
+        raise InputError(f"agent {label} expects observations of shape {model.observation_space.shape}, "
+                         f"the env gives {env.observation_space.shape} (different preview/options)")
+    return env, run_episode(env, model, seed=0, deterministic=True), label
+
+
+def _cmd_evaluate(args) -> int:
+    from fs_lap_env.analysis import compare_lap
+
+    env, res, label = drive(args.agent, args.config, args.track, args.vehicle)
+    lap = res["lap"]
+    cmp = compare_lap(env.qss, res["trace"], lap["finished"], lap["overspeed_steps"], lap["max_overspeed_m_s"])
+    out = {
+        "agent": label, "track": env.engine.track.name, "vehicle": env.engine.vehicle.name,
+        "finished": lap["finished"], "crashed": lap["crashed"],
+        "lap_time_s": lap["lap_time_s"] if lap["finished"] else None,
+        "qss_lap_time_s": lap["qss_lap_time_s"],
+        "ratio_to_qss": lap["ratio_to_qss"] if lap["finished"] else None,
+        "overspeed_steps": lap["overspeed_steps"], "max_overspeed_m_s": lap["max_overspeed_m_s"],
+        "return": lap["return"],
+        "segments": [{"name": s.name, "agent_time_s": s.agent_time_s, "qss_time_s": s.qss_time_s,
+                      "delta_s": s.delta_s} for s in cmp.segments],
+    }
+    if args.json:
+        from fs_lap_env.analysis import _finite
+
+        print(json.dumps(_finite(out), indent=2))
+        return 0
+    status = "finished" if lap["finished"] else ("left the track" if lap["crashed"] else "did not finish (time limit)")
+    print(f"agent {label} on {out['track']} with {out['vehicle']}: {status}")
+    if lap["finished"]:
+        print(f"lap time {lap['lap_time_s']:.3f} s · QSS {lap['qss_lap_time_s']:.3f} s · ratio "
+              f"{lap['ratio_to_qss']:.4f} · overspeed steps {lap['overspeed_steps']} "
+              f"(max {lap['max_overspeed_m_s']:.3f} m/s)")
+    print("\n".join(format_segments(cmp)))
+    return 0 if lap["finished"] else 1
+
+
+def format_segments(cmp) -> list[str]:
+    from fs_lap_env.analysis import _table
+
+    def f(x, nd=3):
+        return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}f}"
+
+    rows = [[s.name, f(s.qss_time_s), f(s.agent_time_s), f(s.delta_s)] for s in cmp.segments]
+    return [""] + _table(["segment", "QSS_time_s", "agent_time_s", "delta_s"], rows)
+
+
+def _cmd_compare(args) -> int:
+    from fs_lap_env.analysis import compare_lap, format_comparison
+    from fs_lap_env.render import plot_comparison
+
+    env, res, label = drive(args.agent, args.config, args.track, args.vehicle)
+    lap = res["lap"]
+    cmp = compare_lap(env.qss, res["trace"], lap["finished"], lap["overspeed_steps"],
+                      lap["max_overspeed_m_s"], brake_threshold=args.brake_threshold)
+    if args.json == "-":
+        from fs_lap_env.analysis import _finite
+
+        print(json.dumps(_finite(cmp.to_dict()), indent=2))
+    else:
+        print(f"agent {label} · track {env.engine.track.name} · vehicle {env.engine.vehicle.name}")
+        print(format_comparison(cmp))
+    if args.json and args.json != "-":
+        cmp.write_json(args.json)
+    if args.csv:
+        cmp.write_csv(args.csv)
+    if args.plot:
+        tr = res["trace"]
+        plot_comparison(env.qss, tr["s_m"], tr["v_m_s"], cmp.zones, args.plot, label,
+                        cmp.agent_lap_s if cmp.finished else float("nan"))
+        if args.json != "-":
+            print(f"\nplot written to {args.plot}")
+    return 0
+
+
+def _cmd_train(args) -> int:
+    from fs_lap_env.training import load_agent_config, plot_run_learning_curve, shell_command, train
+
+    cfg = load_agent_config(args.config)
+    if args.seed is not None:
+        cfg.seed = args.seed
+    command = shell_command(["fs-lap"] + sys.argv[1:]) if sys.argv and "fs-lap" in sys.argv[0] else None
+    record = train(cfg, args.run_dir, resume=args.resume, total_steps=int(args.steps) if args.steps else None,
+                   progress_bar=not args.no_progress, command=command or shell_command(["fs-lap", "train"] + _argv(args)))
+    best = record.get("best_eval")
+    print(f"trained {record['steps']} steps in {record['wall_time_s']:.0f} s · run folder {args.run_dir}")
+    if best:
+        print(f"best clean evaluation lap {best['lap_time_s']:.3f} s (ratio {best['ratio_to_qss']:.4f}) "
+              f"at {int(best['steps'])} steps")
+    else:
+        print("no clean evaluation lap yet")
+    run = Path(args.run_dir)
+    plot_run_learning_curve(run, run / "learning_curve.png", title=f"PPO · {cfg.path.stem}")
+    if args.ship:
+        ship_agent(run, Path(args.ship), cfg.path)
+        print(f"shipped to {args.ship}")
+    return 0
+
+
+def _argv(args) -> list[str]:
+    out = ["--config", args.config, "--run-dir", args.run_dir]
+    if args.steps:
+        out += ["--steps", f"{int(args.steps)}"]
+    if args.seed is not None:
+        out += ["--seed", str(args.seed)]
+    if args.ship:
+        out += ["--ship", args.ship]
+    return out
+
+
+def ship_agent(run_dir: Path, dest: Path, config_path: Path) -> dict[str, Any]:
+    """Copy the run's best model into ``dest`` with its re-evaluated record."""
+    from fs_lap_env.analysis import compare_lap
+
+    src = run_dir / "best_model.zip"
+    if not src.exists():
+        raise InputError(f"{run_dir}: no best_model.zip (no clean evaluation lap) to ship")
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src, dest / "model.zip")
+    for name in ("eval.csv", "learning_curve.png"):
+        if (run_dir / name).exists():
+            shutil.copy(run_dir / name, dest / name)
+    record = json.loads((run_dir / "record.json").read_text())
+    record["config"] = str(config_path)
+    (dest / "record.json").write_text(json.dumps(record, indent=2))
+    env, res, _ = drive(str(dest))
+    lap = res["lap"]
+    cmp = compare_lap(env.qss, res["trace"], lap["finished"], lap["overspeed_steps"], lap["max_overspeed_m_s"])
+    deltas = [z.delta_m for z in cmp.zones if z.delta_m is not None]
+    record["evaluation"] = {
+        "finished": lap["finished"], "crashed": lap["crashed"],
+        "lap_time_s": lap["lap_time_s"], "qss_lap_time_s": lap["qss_lap_time_s"],
+        "ratio_to_qss": lap["ratio_to_qss"], "overspeed_steps": lap["overspeed_steps"],
+        "max_overspeed_m_s": lap["max_overspeed_m_s"], "return": lap["return"],
+        "braking_zones": len(cmp.zones), "braking_points_found": len(deltas),
+        "max_abs_braking_point_delta_m": max((abs(d) for d in deltas), default=None),
+    }
+    (dest / "record.json").write_text(json.dumps(record, indent=2))
+    return record

@@ -1,0 +1,219 @@
+"""Evaluation of a driven lap against the QSS optimum: lap time, segments, braking points.
+
+Braking points of an agent (SPEC §7): a braking phase is a maximal run of steps with the
+pedal below ``brake_threshold`` (default 0: anything more than coasting). For each QSS
+braking zone, the agent's braking point is the start of its last braking phase that ends
+in the zone's window — after the previous zone's end and no later than the next zone's
+braking point. Δ = agent − QSS in metres: positive means the agent brakes later.
+Time lost in a zone is the agent's time minus the QSS time over the stretch from the
+earlier of the two braking points to the exit of the corner that ends the zone.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from fs_lap_env.qss import QSSResult
+
+
+@dataclass(frozen=True)
+class ZoneComparison:
+    """One QSS braking zone, compared with the agent."""
+
+    zone: int
+    corner: str
+    qss_braking_point_m: float
+    agent_braking_point_m: float | None
+    delta_m: float | None  # agent − QSS; > 0: the agent brakes later
+    qss_before_corner_m: float
+    agent_before_corner_m: float | None
+    qss_apex_m_s: float
+    agent_apex_m_s: float
+    qss_v_start_m_s: float
+    agent_v_start_m_s: float | None
+    time_lost_s: float
+
+
+@dataclass(frozen=True)
+class SegmentComparison:
+    name: str
+    qss_time_s: float
+    agent_time_s: float
+    delta_s: float
+    qss_min_m_s: float
+    agent_min_m_s: float
+
+
+@dataclass
+class LapComparison:
+    """Agent lap against the QSS lap."""
+
+    qss_lap_s: float
+    agent_lap_s: float
+    finished: bool
+    overspeed_steps: int
+    max_overspeed_m_s: float
+    zones: list[ZoneComparison]
+    segments: list[SegmentComparison]
+
+    @property
+    def ratio(self) -> float:
+        return self.agent_lap_s / self.qss_lap_s if self.finished else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "qss_lap_time_s": self.qss_lap_s,
+            "agent_lap_time_s": self.agent_lap_s if self.finished else None,
+            "ratio_to_qss": self.ratio if self.finished else None,
+            "finished": self.finished,
+            "overspeed_steps": self.overspeed_steps,
+            "max_overspeed_m_s": self.max_overspeed_m_s,
+            "braking_zones": [asdict(z) for z in self.zones],
+            "segments": [asdict(s) for s in self.segments],
+        }
+
+    def write_json(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(_finite(self.to_dict()), indent=2))
+
+    def write_csv(self, path: str | Path) -> None:
+        """Braking-zone rows, then segment rows (with a ``table`` column telling them apart)."""
+        path = Path(path)
+        zf = list(ZoneComparison.__dataclass_fields__)
+        sf = list(SegmentComparison.__dataclass_fields__)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["table"] + zf)
+            for z in self.zones:
+                w.writerow(["braking_zone"] + [_cell(getattr(z, f)) for f in zf])
+            w.writerow([])
+            w.writerow(["table"] + sf)
+            for s in self.segments:
+                w.writerow(["segment"] + [_cell(getattr(s, f)) for f in sf])
+
+
+def _cell(x):
+    if x is None:
+        return ""
+    if isinstance(x, float):
+        return f"{x:.4f}"
+    return x
+
+
+def _finite(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def braking_phases(s: np.ndarray, pedal: np.ndarray, threshold: float = 0.0) -> list[tuple[float, float, int]]:
+    """(start s, end s, first step index) of each maximal run of pedal < threshold.
+
+    ``s`` has one more entry than ``pedal``: step k moves the car from s[k] to s[k+1].
+    """
+    braking = np.asarray(pedal) < threshold
+    if not braking.any():
+        return []
+    idx = np.flatnonzero(braking)
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    return [(float(s[r[0]]), float(s[r[-1] + 1]), int(r[0])) for r in runs]
+
+
+def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, overspeed_steps: int = 0,
+                max_overspeed_m_s: float = 0.0, brake_threshold: float = 0.0) -> LapComparison:
+    """Compare an agent's lap (``env.trace()`` of an episode from the start line) with the QSS."""
+    s = np.asarray(trace["s_m"], dtype=float)
+    v = np.asarray(trace["v_m_s"], dtype=float)
+    t = np.asarray(trace["t_s"], dtype=float)
+    pedal = np.asarray(trace["pedal"], dtype=float)
+    L = qss.track.length_m
+    covered = float(s[-1]) if len(s) else 0.0
+
+    def agent_time(x):
+        return np.interp(x, s, t, right=np.nan)
+
+    def agent_speed_min(a, b):
+        m = (s >= a) & (s <= b)
+        vals = list(v[m]) + [float(np.interp(a, s, v)), float(np.interp(b, s, v))] if b <= covered else []
+        return float(np.min(vals)) if vals else math.nan
+
+    phases = braking_phases(s, pedal, brake_threshold)
+    zones = qss.braking_zones
+    sections = {sec.name: sec for sec in qss.track.sections}
+    rows: list[ZoneComparison] = []
+    for k, z in enumerate(zones):
+        lo = zones[k - 1].s_end_m if k > 0 else -math.inf
+        hi = zones[k + 1].s_start_m if k + 1 < len(zones) else math.inf
+        cands = [ph for ph in phases if lo < ph[1] <= hi]
+        sec = sections[z.corner]
+        corner_exit = sec.s_end_m if sec.s_end_m > z.s_end_m else sec.s_end_m + L
+        qss_apex = float(np.min(qss.v_m_s[(qss.s_m >= z.s_end_m - 1e-9) & (qss.s_m <= sec.s_end_m + 1e-9)]))
+        if cands:
+            bp = cands[-1][0]
+            v_bp = float(v[cands[-1][2]])
+            delta = bp - z.s_start_m
+            before = z.corner_entry_m - bp if z.corner_entry_m >= z.s_start_m else z.corner_entry_m + L - bp
+        else:
+            bp = v_bp = delta = before = None
+        start = min(z.s_start_m, bp) if bp is not None else z.s_start_m
+        qss_t = float(np.interp(corner_exit, qss.s_m, qss.t_s) - np.interp(start, qss.s_m, qss.t_s))
+        lost = float(agent_time(corner_exit) - agent_time(start)) - qss_t
+        rows.append(ZoneComparison(
+            zone=z.index, corner=z.corner, qss_braking_point_m=z.s_start_m, agent_braking_point_m=bp,
+            delta_m=delta, qss_before_corner_m=z.before_corner_m, agent_before_corner_m=before,
+            qss_apex_m_s=qss_apex, agent_apex_m_s=agent_speed_min(z.s_end_m, sec.s_end_m),
+            qss_v_start_m_s=z.v_start_m_s, agent_v_start_m_s=v_bp, time_lost_s=lost,
+        ))
+    segs = []
+    for sg, sec in zip(qss.segments, qss.track.sections):
+        ta = float(agent_time(sec.s_end_m) - agent_time(sec.s_start_m))
+        segs.append(SegmentComparison(sg.name, sg.time_s, ta, ta - sg.time_s, sg.min_m_s,
+                                      agent_speed_min(sec.s_start_m, sec.s_end_m)))
+    lap = float(t[-1]) if finished else math.nan
+    return LapComparison(qss.lap_time_s, lap, finished, overspeed_steps, max_overspeed_m_s, rows, segs)
+
+
+def format_comparison(cmp: LapComparison) -> str:
+    """Text tables: one row per braking zone, then per-segment time deltas."""
+    def f(x, nd=2):
+        return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}f}"
+
+    lines = []
+    if cmp.finished:
+        lines.append(f"agent lap {cmp.agent_lap_s:.3f} s · QSS {cmp.qss_lap_s:.3f} s · ratio {cmp.ratio:.4f} "
+                     f"(+{(cmp.ratio - 1) * 100:.2f} %) · overspeed steps {cmp.overspeed_steps} "
+                     f"(max {cmp.max_overspeed_m_s:.3f} m/s)")
+    else:
+        lines.append(f"agent did not finish the lap · QSS {cmp.qss_lap_s:.3f} s · overspeed steps "
+                     f"{cmp.overspeed_steps}")
+    head = ["zone", "corner", "QSS_brake_m", "agent_brake_m", "delta_m", "QSS_apex_m_s",
+            "agent_apex_m_s", "time_lost_s"]
+    rows = [[str(z.zone), z.corner, f(z.qss_braking_point_m), f(z.agent_braking_point_m), f(z.delta_m),
+             f(z.qss_apex_m_s), f(z.agent_apex_m_s), f(z.time_lost_s, 3)] for z in cmp.zones]
+    lines.append("")
+    lines.append("braking zones (delta > 0: the agent brakes later than the QSS)")
+    lines += _table(head, rows)
+    head = ["segment", "QSS_time_s", "agent_time_s", "delta_s", "QSS_min_m_s", "agent_min_m_s"]
+    rows = [[sg.name, f(sg.qss_time_s, 3), f(sg.agent_time_s, 3), f(sg.delta_s, 3), f(sg.qss_min_m_s),
+             f(sg.agent_min_m_s)] for sg in cmp.segments]
+    lines.append("")
+    lines.append("segments")
+    lines += _table(head, rows)
+    return "\n".join(lines)
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    widths = [max([len(h)] + [len(r[i]) for r in rows]) for i, h in enumerate(head)]
+    out = ["  ".join(h.rjust(w) for h, w in zip(head, widths)), "  ".join("-" * w for w in widths)]
+    out += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    return out
