@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import statistics
 import time
@@ -111,40 +112,66 @@ def py_envelope(packed: np.ndarray):
 
 
 def py_lap_time(track, packed, ds_m: float, start: str = "flying") -> float:
-    """Grid QSS lap time with a per-node Python loop (same algorithm as qss._passes/_times)."""
+    """Grid QSS lap time with a per-node Python loop: the algorithm of qss._passes/_times,
+    transcribed (Heun steps on w = v², caps at the nodes, periodic start at the lowest cap)."""
     accel, decel = py_envelope(packed)
     s, kappa, piece = track.grid(ds_m)
     ds = np.diff(s).tolist()
     kappa, piece = kappa.tolist(), piece.tolist()
     caps2 = [corner_speed_limit.py_func(k, packed) ** 2 for k in track.piece_kappa.tolist()]
     n = len(ds)
+    inf = math.inf
 
     def heun(w, k, h, brake):
+        if w == inf:
+            return w
         f = decel if brake else accel
-        v = math.sqrt(w)
-        k1 = 2.0 * f(v, k)
+        k1 = 2.0 * f(math.sqrt(w), k)
         w1 = max(w + h * k1, 0.0)
         k2 = 2.0 * f(math.sqrt(w1), k)
+        if k1 > 0.0 and k2 < 0.0:  # crossing the equilibrium a⁺ = 0: Euler step
+            return w1
         return max(w + 0.5 * h * (k1 + k2), 0.0)
+
+    def top_speed(k):  # as vehicle._top_speed: bisection on a⁺ > 0 below the cap
+        lo, hi = 0.0, min(200.0, corner_speed_limit.py_func(k, packed))
+        if accel(hi, k) > 0.0:
+            return hi
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            if accel(mid, k) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        return lo
 
     node = [0.0] * (n + 1)
     for j in range(1, n):
         node[j] = min(caps2[piece[j - 1]], caps2[piece[j]])
-    node[0] = node[n] = min(caps2[piece[0]], caps2[piece[n - 1]])
+    if track.closed:
+        node[0] = node[n] = min(caps2[piece[0]], caps2[piece[n - 1]])
+    else:
+        node[0], node[n] = caps2[piece[0]], caps2[piece[n - 1]]
     fwd = [0.0] * (n + 1)
-    out = [0.0] * (n + 1)
-    if start == "standing":
-        w = 0.0
+    brk = [0.0] * (n + 1)
+    if start == "standing" or not track.closed:
+        w = fwd[0] = 0.0 if start == "standing" else node[0]
         for i in range(n):
             w = min(heun(w, kappa[i], ds[i], False), node[i + 1])
             fwd[i + 1] = w
-        w = out[n] = fwd[n]
+        w = brk[n] = node[n]
         for i in range(n - 1, -1, -1):
-            w = min(heun(w, kappa[i], ds[i], True), fwd[i])
-            out[i] = w
+            w = min(heun(w, kappa[i], ds[i], True), node[i])
+            brk[i] = w
     else:
         k0 = min(range(n), key=node.__getitem__)
-        w0 = node[k0] if math.isfinite(node[k0]) else 0.0
+        w0 = node[k0]
+        vt = max(top_speed(abs(kappa[k0])), top_speed(abs(kappa[k0 - 1])))
+        if not w0 <= vt * vt:
+            for i in range(n):
+                if i == 0 or piece[i] != piece[i - 1]:
+                    vt = max(vt, top_speed(abs(kappa[i])))
+            w0 = min(w0, vt * vt)
         for _ in range(1000):
             w = fwd[k0] = w0
             for m in range(n):
@@ -155,12 +182,13 @@ def py_lap_time(track, packed, ds_m: float, start: str = "flying") -> float:
                 break
             w0 = w
         fwd[n] = fwd[0]
-        w = out[k0] = fwd[k0]
+        w = brk[k0] = node[k0] if math.isfinite(node[k0]) else fwd[k0]
         for m in range(n):
             i = (k0 - 1 - m) % n
-            w = min(heun(w, kappa[i], ds[i], True), fwd[i])
-            out[i] = w
-        out[n] = out[0]
+            w = min(heun(w, kappa[i], ds[i], True), node[i])
+            brk[i] = w
+        brk[n] = brk[0]
+    out = [min(a, b) for a, b in zip(fwd, brk)]
     t = 0.0
     for i in range(n):
         t += 2.0 * ds[i] / (math.sqrt(out[i]) + math.sqrt(out[i + 1]))
@@ -352,6 +380,7 @@ def main() -> None:
           f"numba {numba.__version__} ({numba.get_num_threads()} threads), "
           f"{platform.machine()}, {numba.config.NUMBA_NUM_THREADS} CPU threads available"
           + (" [--quick]" if args.quick else ""))
+    print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     t0 = time.perf_counter()
     warm_up()
     print(f"warm-up (numba cache load / compile): {time.perf_counter() - t0:.1f} s\n")
@@ -366,6 +395,7 @@ def main() -> None:
     print()
     for n in notes:
         print(n)
+    print("load average (1, 5, 15 min) at end: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     print("\nmedian: of single calls incl. Python-side argument handling; speed-up: Python loop / median; "
           "'int.' = grid intervals.")
 

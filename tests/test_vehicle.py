@@ -408,15 +408,21 @@ def test_unknown_preset_and_missing_file(tmp_path):
 # ---------------------------------------------------------------------------
 
 _junk = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=6), st.lists(st.one_of(st.floats(-5, 60), st.text(max_size=3)), max_size=7),
+    st.none(), st.booleans(), st.integers(-10**6, 10**6),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+    st.lists(st.one_of(st.floats(-5, 60), st.text(max_size=3)), max_size=7),
     st.dictionaries(st.text(max_size=4), st.integers(), max_size=2),
 )
-_fields = sorted(set(paper_fields()) - {"sources"}) + ["redline_rpm", "power_cap_w", "corner_mass_kg", "bogus"]
+_fields = sorted(set(paper_fields()) - {"sources"}) + [
+    "redline_rpm", "power_cap_w", "corner_mass_kg", "bogus",
+]
 
 
 @settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.dictionaries(st.sampled_from(_fields), _junk, max_size=4), st.sets(st.sampled_from(_fields), max_size=2))
+@given(
+    st.dictionaries(st.sampled_from(_fields), _junk, max_size=4),
+    st.sets(st.sampled_from(_fields), max_size=2),
+)
 def test_damaged_vehicle_file_gives_params_or_input_error(tmp_path, changes, dropped):
     data = {k: v for k, v in paper_fields().items() if k not in dropped}
     data.update(changes)

@@ -57,7 +57,7 @@ class ConstantSpeedAgent(_EnvBound):
         out = np.empty(1)
         dyn.reference_pedals(self.env._states, e.cfg, e.piece_s, e.piece_kappa, e.piece_cap, e.p,
                              self._env_s, self._env_v, 1e-4, out)
-        return out.astype(np.float32)
+        return (out / e.action_gain).astype(np.float32)
 
 
 def run_episode(env: FSLapEnv, agent: Any, options: dict | None = None, seed: int | None = None,

@@ -44,6 +44,7 @@ class LapConfig:
     random_start_speed: tuple[float, float] = (0.5, 1.0)
     time_limit_factor: float = 3.0
     stall_fraction: float = 0.0
+    action_gain: float = 1.0
     qss_resolution_m: float = 0.05
 
     def validated(self) -> "LapConfig":
@@ -73,6 +74,8 @@ class LapConfig:
         lo, hi = self.random_start_speed
         if not (0 <= lo <= hi <= 1.5):
             raise bad("random_start_speed", "0 ≤ low ≤ high ≤ 1.5 (× QSS speed)", self.random_start_speed)
+        if not (1.0 <= self.action_gain <= 10.0):
+            raise bad("action_gain", "1 ≤ gain ≤ 10", self.action_gain)
         if not (0 <= self.stall_fraction < 1):
             raise bad("stall_fraction", "0 ≤ fraction < 1 (× QSS speed; 0 turns it off)", self.stall_fraction)
         if not (self.time_limit_factor > 1):
@@ -102,6 +105,7 @@ class LapEngine:
         self.qss_v = np.ascontiguousarray(self.qss.v_m_s)
         self.brake_env_v = np.ascontiguousarray(self.qss.v_brake_envelope_m_s)
         self.piece_grid = _piece_grid(self.qss)
+        self.action_gain = float(config.action_gain)
         self.v_scale = float(self.vehicle.top_speed())
         cfg = np.zeros(dyn.N_CFG)
         cfg[dyn.CF_DT] = config.dt_s
@@ -206,28 +210,29 @@ def _piece_grid(qss: QSSResult) -> np.ndarray:
     return np.ascontiguousarray(np.column_stack([first, counts, spacing, starts]))
 
 
-def _scalar_pedal(action: Any) -> float:
-    """One pedal value: ±inf and out-of-range clipped to [−1, 1]; NaN refused (fast path)."""
+def _scalar_pedal(action: Any, gain: float = 1.0) -> float:
+    """One pedal value: gain × action, ±inf and out-of-range clipped to [−1, 1]; NaN refused."""
     if type(action) is np.ndarray and action.size == 1:
         x = float(action.reshape(-1)[0])
     elif isinstance(action, (float, int, np.floating, np.integer)):
         x = float(action)
     else:
-        return float(sanitize_pedals(action, 1)[0])
+        return float(sanitize_pedals(action, 1, gain)[0])
     if x != x:
         sanitize_pedals(x, 1)  # raises the NaN error
+    x *= gain
     return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
 
 
-def sanitize_pedals(action: Any, n: int) -> np.ndarray:
-    """Pedals as float64 (n,): ±inf and out-of-range values clipped to [−1, 1]; NaN refused."""
+def sanitize_pedals(action: Any, n: int, gain: float = 1.0) -> np.ndarray:
+    """Pedals as float64 (n,): gain × action, ±inf and out-of-range clipped to [−1, 1]; NaN refused."""
     a = np.asarray(action, dtype=np.float64).reshape(-1)
     if a.shape[0] != n:
         raise InputError(f"FSLap action: expected {n} pedal value(s), got shape {np.shape(action)}")
     if np.isnan(a).any():
         raise InputError("FSLap action: pedal is NaN (allowed: a number in [−1, 1]; ±inf and "
                          "out-of-range values are clipped)")
-    return np.clip(a, -1.0, 1.0)
+    return np.clip(a * gain if gain != 1.0 else a, -1.0, 1.0)
 
 
 class FSLapEnv(gym.Env):
@@ -331,6 +336,7 @@ class FSLapEnv(gym.Env):
     | random_start | False | uniform start position and speed |
     | random_start_speed | (0.5, 1.0) | start speed range × QSS speed |
     | time_limit_factor | 3.0 | truncation at this × QSS lap time |
+    | action_gain | 1.0 | pedal = clip(gain × action, −1, 1); > 1 makes full throttle and braking easier to reach |
     | stall_fraction | 0.0 | end the episode (as leaving the track) when v < this × QSS speed; 0: off |
     | render_mode | None | "rgb_array" or "human" |
 
@@ -383,7 +389,7 @@ class FSLapEnv(gym.Env):
     def step(self, action):
         e = self.engine
         pedal = self._pedal
-        pedal[0] = _scalar_pedal(action)
+        pedal[0] = _scalar_pedal(action, e.action_gain)
         e.step(self._states, pedal, self._outs, self._rewards, self._obs)
         st = self._states[0].tolist()
         out = self._outs[0].tolist()
@@ -454,7 +460,7 @@ class FSLapEnv(gym.Env):
 
     def reference_action(self) -> np.ndarray:
         """The QSS-following pedal for the current state (see ``agents.QSSReferenceAgent``)."""
-        return self.engine.reference_pedals(self._states).astype(np.float32)
+        return (self.engine.reference_pedals(self._states) / self.engine.action_gain).astype(np.float32)
 
     def trace(self) -> dict[str, np.ndarray]:
         """This episode so far: distance [m] (unwrapped from the start), speed, time, pedal."""

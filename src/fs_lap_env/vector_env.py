@@ -59,7 +59,7 @@ class _Batch:
         self.obs[idx] = obs
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pedals = sanitize_pedals(actions, self.n)
+        pedals = sanitize_pedals(actions, self.n, self.engine.action_gain)
         e = self.engine
         e.step(self.states, pedals, self.outs, self.rewards, self.obs)
         excess = self.outs[:, dyn.OUT_EXCESS]
@@ -156,7 +156,8 @@ class FSLapVectorEnv(VectorEnv):
 
     def reference_actions(self) -> np.ndarray:
         """QSS-following pedals for every car, shape (num_envs, 1)."""
-        return self.engine.reference_pedals(self._batch.states).astype(np.float32)[:, None]
+        e = self.engine
+        return (e.reference_pedals(self._batch.states) / e.action_gain).astype(np.float32)[:, None]
 
 
 def _fill(n: int, mask: np.ndarray, values: list) -> np.ndarray:
