@@ -5,8 +5,9 @@ The problem: choose v(s) ≥ 0 to minimise ∫ ds / v subject to
 largest feasible speed everywhere: the pointwise minimum of the speed cap, the
 forward full-throttle pass and the backward full-brake pass. On a grid that
 places a node on every piece boundary (curvature is constant between nodes),
-each pass integrates w = v² over each interval with a second-order (Heun)
-step, so the lap time converges as O(ds²) to the exact value (see
+each pass integrates w = v² over each interval with a Heun step; gear shifts
+make a⁺ discontinuous, so the lap time converges about first order below
+0.1 m, to within 1e-4 s of the exact value at the default 0.05 m (see
 ``docs/qss.md`` for the convergence table). Time between nodes is
 2 ds / (v_i + v_{i+1}), exact for constant acceleration and finite at v = 0.
 

@@ -1,0 +1,100 @@
+"""Environment speed against Gymnasium's CartPole, measured in the same run.
+
+1. single env, unwrapped: steps/s of FSLapEnv against CartPole-v1 (unwrapped);
+2. batched env, 1024 cars: env-steps/s of FSLapVectorEnv against Gymnasium's
+   CartPoleVectorEnv with 1024 envs (vector_entry_point);
+3. one ``rgb_array`` frame (ms).
+
+Each figure is the median of ``--repeats`` alternating rounds (this machine is shared
+and noisy); ratios compare figures from the same round.
+
+    python scripts/bench_env.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import fs_lap_env  # noqa: F401  (registers FSLap-v0)
+from fs_lap_env.env import FSLapEnv
+from fs_lap_env.vector_env import FSLapVectorEnv
+
+
+def steps_per_s_single(env, action_fn, n: int) -> float:
+    env.reset(seed=0)
+    t = time.perf_counter()
+    for i in range(n):
+        _, _, term, trunc, _ = env.step(action_fn(i))
+        if term or trunc:
+            env.reset()
+    return n / (time.perf_counter() - t)
+
+
+def steps_per_s_vector(env, actions, n: int) -> float:
+    env.reset(seed=0)
+    env.step(actions)
+    t = time.perf_counter()
+    for _ in range(n):
+        env.step(actions)
+    return n * env.num_envs / (time.perf_counter() - t)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short run")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--num-envs", type=int, default=1024)
+    args = ap.parse_args()
+    n_single = 5_000 if args.quick else 30_000
+    n_vec = 50 if args.quick else 300
+    repeats = 2 if args.quick else args.repeats
+
+    ours = FSLapEnv()
+    cart = gym.make("CartPole-v1").unwrapped
+    pedal = np.array([0.3], dtype=np.float32)
+    cv = gym.make_vec("CartPole-v1", num_envs=args.num_envs, vectorization_mode="vector_entry_point")
+    fv = gym.make_vec("FSLap-v0", num_envs=args.num_envs, vectorization_mode="vector_entry_point")
+    assert isinstance(fv.unwrapped if hasattr(fv, "unwrapped") else fv, FSLapVectorEnv)
+    cart_actions = np.ones(args.num_envs, dtype=np.int64)
+    lap_actions = np.full((args.num_envs, 1), 0.3, dtype=np.float32)
+    steps_per_s_single(ours, lambda i: pedal, 200)  # compile and warm up
+    steps_per_s_vector(fv, lap_actions, 3)
+
+    single, vector = [], []
+    for _ in range(repeats):
+        a = steps_per_s_single(ours, lambda i: pedal, n_single)
+        b = steps_per_s_single(cart, lambda i: i & 1, n_single)
+        single.append((a, b))
+        c = steps_per_s_vector(fv, lap_actions, n_vec)
+        d = steps_per_s_vector(cv, cart_actions, n_vec)
+        vector.append((c, d))
+
+    def report(name, pairs):
+        ours_, base = np.median([p[0] for p in pairs]), np.median([p[1] for p in pairs])
+        ratio = np.median([p[0] / p[1] for p in pairs])
+        print(f"{name:<38} {ours_:>14,.0f} {base:>14,.0f} {ratio:>8.2f}")
+
+    print(f"{'':<38} {'FSLap steps/s':>14} {'CartPole':>14} {'ratio':>8}")
+    report("single env, unwrapped", single)
+    report(f"batched, {args.num_envs} envs (vector_entry_point)", vector)
+
+    frame_env = FSLapEnv(render_mode="rgb_array")
+    frame_env.reset(seed=0)
+    for _ in range(50):
+        frame_env.step(pedal)
+    frame_env.render()
+    n_frames = 10 if args.quick else 40
+    t = time.perf_counter()
+    for _ in range(n_frames):
+        frame_env.step(pedal)
+        frame = frame_env.render()
+    ms = (time.perf_counter() - t) / n_frames * 1e3
+    print(f"rgb_array frame {frame.shape[1]}x{frame.shape[0]}: {ms:.1f} ms per frame (step + render)")
+
+
+if __name__ == "__main__":
+    main()
