@@ -319,8 +319,8 @@ def bench_c(args) -> list[str]:
         for i in range(3):
             ref = base.scaled(mass_kg=f[i, 0], cl_a_m2=f[i, 1], cd_a_m2=f[i, 2], engine_torque_nm=f[i, 3])
             assert np.allclose(ref.packed, packed[i], rtol=1e-12), "packed variant mismatch"
-        qss.batch_lap_times(track, packed[:64], resolution_m=res)  # warm up (parallel kernel)
-        t_b, laps = median_time(lambda: qss.batch_lap_times(track, packed, resolution_m=res),
+        qss.batch_lap_times(track, packed[:64], resolution_m=res, base=base)  # warm up (parallel kernel)
+        t_b, laps = median_time(lambda: qss.batch_lap_times(track, packed, resolution_m=res, base=base),
                                 args.batch_repeat)
         n_int = len(track.grid(res)[0]) - 1
         row(f"(c) batch {len(packed)} × {name}", "grid qss.batch_lap_times", f"{res} m ({n_int} int.)",
@@ -329,8 +329,8 @@ def bench_c(args) -> list[str]:
         ref_base = qss.lap_time(track, base, resolution_m=0.01)
         err_base = qss.lap_time(track, base, resolution_m=res) - ref_base
         sample = packed[:: max(1, len(packed) // args.error_sample)][: args.error_sample]
-        fine = qss.batch_lap_times(track, sample, resolution_m=0.01)
-        coarse = qss.batch_lap_times(track, sample, resolution_m=res)
+        fine = qss.batch_lap_times(track, sample, resolution_m=0.01, base=base)
+        coarse = qss.batch_lap_times(track, sample, resolution_m=res, base=base)
         err = np.abs(coarse - fine)
         notes.append(
             f"(c) {name}: {res} m vs 0.01 m: base car {err_base:+.2e} s (lap {ref_base:.4f} s); "

@@ -424,7 +424,7 @@ def test_batch_lap_times_equal_lap_time(car_name):
     np.testing.assert_allclose(batch, single, rtol=1e-9)
     assert batch[0] < batch[1] < batch[2]  # heavier is slower
     packed = np.stack([v.packed for v in variants])
-    from_packed = batch_lap_times("fb2020_endurance", packed, resolution_m=0.5)
+    from_packed = batch_lap_times("fb2020_endurance", packed, resolution_m=0.5, base=car)
     np.testing.assert_allclose(from_packed, batch, rtol=1e-12)
     std = batch_lap_times("acceleration", variants, resolution_m=0.5)
     single_std = [lap_time("acceleration", v, resolution_m=0.5) for v in variants]

@@ -1,10 +1,10 @@
 """Evaluation of a driven lap against the QSS optimum: lap time, segments, braking points.
 
 Braking points of an agent (SPEC §7): a braking phase is a maximal run of steps with the
-pedal below ``brake_threshold`` (default 0: anything more than coasting). For each QSS
-braking zone, the agent's braking point is the start of its last braking phase that ends
-in the zone's window — after the previous zone's end and no later than the next zone's
-braking point. Δ = agent − QSS in metres: positive means the agent brakes later.
+pedal below ``brake_threshold`` (default 0: anything more than coasting). Each phase
+belongs to the QSS braking zone whose end (where the corner's cap is reached) is nearest
+the phase's end; a zone's agent braking point is the start of the last phase that belongs
+to it (none if the agent did not brake for it). Δ = agent − QSS in metres: positive means the agent brakes later.
 Time lost in a zone is the agent's time minus the QSS time over the stretch from the
 earlier of the two braking points to the exit of the corner that ends the zone.
 """
@@ -151,10 +151,11 @@ def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, ov
     zones = qss.braking_zones
     sections = {sec.name: sec for sec in qss.track.sections}
     rows: list[ZoneComparison] = []
+    # Each braking phase belongs to the zone whose end (the corner's entry) is nearest its end.
+    ends = np.array([z.s_end_m for z in zones])
+    owner = [int(np.argmin(np.abs(ends - ph[1]))) if len(ends) else -1 for ph in phases]
     for k, z in enumerate(zones):
-        lo = zones[k - 1].s_end_m if k > 0 else -math.inf
-        hi = zones[k + 1].s_start_m if k + 1 < len(zones) else math.inf
-        cands = [ph for ph in phases if lo < ph[1] <= hi]
+        cands = [ph for ph, o in zip(phases, owner) if o == k]
         sec = sections[z.corner]
         corner_exit = sec.s_end_m if sec.s_end_m > z.s_end_m else sec.s_end_m + L
         qss_apex = float(np.min(qss.v_m_s[(qss.s_m >= z.s_end_m - 1e-9) & (qss.s_m <= sec.s_end_m + 1e-9)]))

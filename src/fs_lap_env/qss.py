@@ -29,6 +29,7 @@ from numba import njit, prange
 from fs_lap_env.errors import InputError
 from fs_lap_env.track import Track, load_track
 from fs_lap_env.vehicle import (
+    N_PARAMS,
     VehicleParams,
     _top_speed,
     accel_max,
@@ -432,19 +433,28 @@ def lap_time(track: Track | str, vehicle: VehicleParams | str,
 
 
 def batch_lap_times(track: Track | str, vehicles: list[VehicleParams] | np.ndarray,
-                    start: str | None = None, resolution_m: float = 0.5) -> np.ndarray:
+                    start: str | None = None, resolution_m: float = 0.5,
+                    base: VehicleParams | str | None = None) -> np.ndarray:
     """Lap times [s] of many vehicle variants, in parallel over the CPU cores.
 
-    ``vehicles`` is a list of VehicleParams or an (n, N_PARAMS) array of packed vectors.
+    ``vehicles`` is a list of VehicleParams or an (n, N_PARAMS) array of packed vectors;
+    with packed vectors, ``base`` (the vehicle they were derived from) supplies the
+    minimum turning radius the track is checked against.
     """
     track = load_track(track)
     if isinstance(vehicles, np.ndarray):
+        if vehicles.ndim != 2 or vehicles.shape[1] != N_PARAMS:
+            raise InputError(f"packed vehicles must have shape (n, {N_PARAMS}), got {vehicles.shape}")
         packed = np.ascontiguousarray(vehicles, dtype=float)
-        first = None
+        if base is None:
+            raise InputError("batch_lap_times with packed vectors needs base= (the vehicle they vary)")
+        check = load_vehicle(base)
     else:
+        if not vehicles:
+            raise InputError("batch_lap_times needs at least one vehicle")
         packed = np.stack([v.packed for v in vehicles])
-        first = vehicles[0]
-    track, _, start = _resolve(track, first or "ojaswat2020", start)
+        check = max(vehicles, key=lambda v: v.min_turn_radius_m)
+    track, _, start = _resolve(track, check, start)
     s, kappa, piece, ds = _grid(track, resolution_m)
     return _batch_lap_times(track.piece_kappa, piece, kappa, ds, packed, track.closed,
                             start == "standing")

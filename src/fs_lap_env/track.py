@@ -12,6 +12,7 @@ straights and corners (T1, T2, …) found in a centre line.
 from __future__ import annotations
 
 import csv
+from functools import lru_cache
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -510,6 +511,15 @@ def load_track(name_or_path: str | Path | Track) -> Track:
         path = found[0]
     if not path.exists():
         raise InputError(f"{path}: track file not found")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a track file")
+    return _load_track_file(str(path.resolve()), path.stat().st_mtime_ns, str(path))
+
+
+@lru_cache(maxsize=32)
+def _load_track_file(resolved: str, mtime_ns: int, shown: str) -> Track:
+    """Parse a track file (cached by path and modification time)."""
+    path = Path(shown)
     if path.suffix == ".csv":
         return load_centreline_file(path)
     return load_segment_file(path)

@@ -25,7 +25,7 @@ Force model (per SPEC §2/§3)::
 from __future__ import annotations
 
 import math
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -187,6 +187,10 @@ class VehicleParams(BaseModel):
         """A copy with fields multiplied by factors, e.g. ``scaled(mass_kg=1.05)``."""
         update = {k: getattr(self, k) * f for k, f in factors.items()}
         return VehicleParams(**{**self.model_dump(), **update})
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "VehicleParams":
+        """A validated copy with ``update`` applied (and a fresh ``packed`` vector)."""
+        return VehicleParams(**{**self.model_dump(), **(update or {})})
 
     # -- vectorised convenience wrappers (NumPy arrays in, arrays out) ---
     def accel_max(self, v: Any, kappa: Any = 0.0) -> np.ndarray:
@@ -388,8 +392,15 @@ def load_vehicle(name_or_path: str | Path | VehicleParams) -> VehicleParams:
             )
     if not path.exists():
         raise InputError(f"{path}: vehicle file not found")
+    return _load_vehicle_file(str(path.resolve()), path.stat().st_mtime_ns, str(path))
+
+
+@lru_cache(maxsize=64)
+def _load_vehicle_file(resolved: str, mtime_ns: int, shown: str) -> VehicleParams:
+    """Parse and validate a vehicle file (cached by path and modification time; immutable)."""
+    path = Path(shown)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(Path(resolved).read_text())
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
     except UnicodeDecodeError:
