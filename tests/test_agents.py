@@ -112,7 +112,9 @@ def test_baseline_agents_behave():
 def test_braking_phases_and_assignment():
     s = np.arange(11, dtype=float)
     pedal = np.array([1, -1, -1, 0.2, -0.5, 1, 1, -1, 1, 1], dtype=float)
-    assert braking_phases(s, pedal) == [(1.0, 3.0, 1), (4.0, 5.0, 4), (7.0, 8.0, 7)]
+    assert braking_phases(s, pedal, 0.0) == [(1.0, 3.0, 1), (4.0, 5.0, 4), (7.0, 8.0, 7)]
+    assert braking_phases(s, pedal) == [(1.0, 3.0, 1), (4.0, 5.0, 4), (7.0, 8.0, 7)]  # −0.2
+    assert braking_phases(s, np.where(pedal < 0, -0.1, pedal)) == []  # light lifts only
 
 
 def test_evaluate_cli_json(capsys):

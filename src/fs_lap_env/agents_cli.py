@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fs_lap_env.analysis import BRAKE_THRESHOLD
 from fs_lap_env.errors import InputError
 
 BASELINES = ("qss-reference", "cautious", "random")
@@ -32,6 +33,12 @@ def add_commands(sub) -> None:
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_cmd_train)
 
+    sh = sub.add_parser("ship", help="copy a run's best model and its re-evaluated record into agents/NAME")
+    sh.add_argument("--run-dir", required=True, help="a finished training run folder")
+    sh.add_argument("--config", required=True, help="the agent config it was trained with")
+    sh.add_argument("--to", required=True, metavar="DIR", help="destination, e.g. agents/fb2020_ojaswat2020")
+    sh.set_defaults(func=_cmd_ship)
+
     ev = sub.add_parser("evaluate", help="one deterministic lap: lap time, ratio to QSS, overspeed, segment times")
     _agent_args(ev)
     ev.add_argument("--json", action="store_true", help="print machine-readable results")
@@ -42,8 +49,9 @@ def add_commands(sub) -> None:
     cp.add_argument("--plot", metavar="FILE.png", help="speed against distance, agent and QSS, braking points")
     cp.add_argument("--json", metavar="FILE.json", nargs="?", const="-", help="write JSON (to stdout with no file)")
     cp.add_argument("--csv", metavar="FILE.csv", help="write the tables as CSV")
-    cp.add_argument("--brake-threshold", type=float, default=0.0,
-                    help="pedal below this counts as braking (default 0: more than coasting)")
+    cp.add_argument("--brake-threshold", type=float, default=BRAKE_THRESHOLD,
+                    help=f"pedal below this counts as braking (default {BRAKE_THRESHOLD}: on the brakes; "
+                         "0 counts every light lift below coasting)")
     cp.set_defaults(func=_cmd_compare)
 
 
@@ -199,6 +207,15 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _cmd_ship(args) -> int:
+    record = ship_agent(Path(args.run_dir), Path(args.to), Path(args.config))
+    ev = record["evaluation"]
+    print(f"shipped {args.run_dir} to {args.to}: lap {ev['lap_time_s']:.3f} s, ratio {ev['ratio_to_qss']:.4f}, "
+          f"overspeed steps {ev['overspeed_steps']}, max |braking point delta| "
+          f"{ev['max_abs_braking_point_delta_m']} m")
+    return 0
+
+
 def _argv(args) -> list[str]:
     out = ["--config", args.config, "--run-dir", args.run_dir]
     if args.steps:
@@ -236,6 +253,8 @@ def ship_agent(run_dir: Path, dest: Path, config_path: Path) -> dict[str, Any]:
         "max_overspeed_m_s": lap["max_overspeed_m_s"], "return": lap["return"],
         "braking_zones": len(cmp.zones), "braking_points_found": len(deltas),
         "max_abs_braking_point_delta_m": max((abs(d) for d in deltas), default=None),
+        "brake_threshold": BRAKE_THRESHOLD,
+        "braking_point_delta_m": {z.corner: z.delta_m for z in cmp.zones},
     }
     (dest / "record.json").write_text(json.dumps(record, indent=2))
     return record

@@ -1,7 +1,10 @@
 """Evaluation of a driven lap against the QSS optimum: lap time, segments, braking points.
 
 Braking points of an agent (SPEC §7): a braking phase is a maximal run of steps with the
-pedal below ``brake_threshold`` (default 0: anything more than coasting). Each phase
+pedal below ``brake_threshold`` (default −0.2: the driver is on the brakes with at least a
+fifth of full braking, as brake-pressure thresholds do in data analysis; a light lift
+below coasting, which PPO policies often trail into a braking zone, is not a braking point —
+pass 0 to count it). Each phase
 belongs to the QSS braking zone whose end (where the corner's cap is reached) is nearest
 the phase's end; a zone's agent braking point is the start of the last phase that belongs
 to it (none if the agent did not brake for it). Δ = agent − QSS in metres: positive means the agent brakes later.
@@ -21,6 +24,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from fs_lap_env.qss import QSSResult
+
+BRAKE_THRESHOLD = -0.2  # pedal below this is braking, for braking points
 
 
 @dataclass(frozen=True)
@@ -116,7 +121,7 @@ def _finite(obj):
     return obj
 
 
-def braking_phases(s: np.ndarray, pedal: np.ndarray, threshold: float = 0.0) -> list[tuple[float, float, int]]:
+def braking_phases(s: np.ndarray, pedal: np.ndarray, threshold: float = BRAKE_THRESHOLD) -> list[tuple[float, float, int]]:
     """(start s, end s, first step index) of each maximal run of pedal < threshold.
 
     ``s`` has one more entry than ``pedal``: step k moves the car from s[k] to s[k+1].
@@ -130,7 +135,7 @@ def braking_phases(s: np.ndarray, pedal: np.ndarray, threshold: float = 0.0) -> 
 
 
 def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, overspeed_steps: int = 0,
-                max_overspeed_m_s: float = 0.0, brake_threshold: float = 0.0) -> LapComparison:
+                max_overspeed_m_s: float = 0.0, brake_threshold: float = BRAKE_THRESHOLD) -> LapComparison:
     """Compare an agent's lap (``env.trace()`` of an episode from the start line) with the QSS."""
     s = np.asarray(trace["s_m"], dtype=float)
     v = np.asarray(trace["v_m_s"], dtype=float)
