@@ -50,6 +50,13 @@ PRESETS = ["ojaswat2020", "ojaswat2020_consistent"]
 # and fine-step cheater cases below fail against it: those are the bugs, not the bound.
 QSS_ERROR_BOUND_REL = 1e-3
 
+# a short closed track with straights to accelerate on and corners to brake for
+SMALL_TRACK = track_from_segments("small", [
+    {"type": "straight", "length_m": 60.0}, {"type": "arc", "radius_m": 12.0, "length_m": 25.0},
+    {"type": "straight", "length_m": 40.0}, {"type": "arc", "radius_m": 30.0, "length_m": 40.0},
+    {"type": "straight", "length_m": 20.0}, {"type": "arc", "radius_m": 8.0, "length_m": 15.0},
+], closed=True)
+
 INFO_KEYS = {"s_m", "distance_m", "v_m_s", "lap_time_s", "segment", "v_lim_m_s",
              "overspeed_m_s", "is_success", "rewards"}
 LAP_KEYS = {"finished", "crashed", "lap_time_s", "qss_lap_time_s", "ratio_to_qss",
@@ -377,6 +384,17 @@ def test_observations_in_space_from_extreme_reset_states():
                 check_obs(env, obs)
 
 
+@pytest.mark.parametrize("pedals", [[-1.0], [1.0, -1.0], [0.3, -0.2, -1.0]])
+def test_clock_runs_a_full_step_when_the_car_stops(pedals):
+    """Braking to a standstill inside a sub-step must not stop the episode clock early."""
+    env = FSLapEnv(track="skidpad")
+    env.reset(options={"v_m_s": 1.0})
+    for k in range(40):
+        _, r, term, trunc, info = env.step([pedals[k % len(pedals)]])
+        assert info["lap_time_s"] == pytest.approx((k + 1) * 0.05, abs=1e-9), (k, info["v_m_s"])
+        assert info["rewards"]["time"] == pytest.approx(-0.05, abs=1e-12)
+
+
 # ---------------------------------------------------------------------------
 # Wrappers, rendering, pickling
 # ---------------------------------------------------------------------------
@@ -536,9 +554,9 @@ def test_return_with_overspeed_penalties():
 
 def test_return_falls_as_lap_time_rises():
     """Clean laps: a slower lap (less pedal) has the lower return, one for one."""
-    env = FSLapEnv(track="skidpad")
+    env = FSLapEnv(track=SMALL_TRACK)
     results = []
-    for scale in (1.0, 0.9, 0.7):
+    for scale in (1.0, 0.8, 0.6):
         # the reference with its throttle capped at `scale`: brakes as it must, accelerates less
         steps, info = run_episode(env, lambda e, k: np.minimum(e.reference_action(), scale), seed=0)
         assert info["is_success"] and info["lap"]["overspeed_steps"] == 0
@@ -575,8 +593,7 @@ def test_overspeed_check_covers_the_whole_step():
     """A corner shorter than one step's travel still catches a too-fast car."""
     short = track_from_segments("short", [{"type": "straight", "length_m": 60.0},
                                           {"type": "arc", "radius_m": 8.0, "length_m": 0.3},
-                                          {"type": "straight", "length_m": 60.0}], closed=False,
-                                default_start="flying")
+                                          {"type": "straight", "length_m": 60.0}], closed=True)
     env = FSLapEnv(track=short, dt_s=0.5, substeps=1, overspeed="penalty")
     cap = float(env.engine.piece_cap.min())
     env.reset(options={"s_m": 55.0, "v_m_s": 2 * cap})
@@ -618,6 +635,16 @@ def test_default_starts():
     assert standing.engine.start == "standing"
     _, info = standing.reset(seed=0)
     assert info["v_m_s"] == 0.0
+    steps, info = run_episode(standing, const_policy(1.0), seed=0)
+    assert info["is_success"]  # flat out down the straight: no cap to exceed
+    assert standing.qss.lap_time_s <= info["lap"]["lap_time_s"] <= standing.qss.lap_time_s * 1.01
+
+
+def test_reference_agent_drives_the_acceleration_run():
+    """The reference controller on an open, flat-out straight (its braking envelope is inf)."""
+    standing = FSLapEnv(track="acceleration")
+    standing.reset(seed=0)
+    assert standing.reference_action()[0] == 1.0
     steps, info = run_episode(standing, ref_policy, seed=0)
     assert info["is_success"]
     assert standing.qss.lap_time_s <= info["lap"]["lap_time_s"] <= standing.qss.lap_time_s * 1.01
@@ -832,7 +859,7 @@ def test_random_tracks_and_actions_invariants(rows, pedals, mode, vehicle, overs
     obs, info = env.reset(seed=0)
     check_obs(env, obs)
     q = env.qss.lap_time_s
-    prev_dist, ret, excess_sum = 0.0, 0.0, 0.0
+    prev_dist, prev_t, ret, excess_sum = 0.0, 0.0, 0.0, 0.0
     for k in range(int(3.5 * q / dt_s) + 2):
         x = pedals[k % len(pedals)]
         if mode == "raw":
@@ -851,6 +878,11 @@ def test_random_tracks_and_actions_invariants(rows, pedals, mode, vehicle, overs
         ret += r
         excess_sum += info["overspeed_m_s"]
         assert r == pytest.approx(_components_sum(info), abs=1e-12)
+        if not term:
+            # the clock runs one full step per step (only a finish or a crash ends inside one)
+            assert info["lap_time_s"] - prev_t == pytest.approx(dt_s, abs=1e-9)
+            assert info["rewards"]["time"] == pytest.approx(-dt_s, abs=1e-9)
+        prev_t = info["lap_time_s"]
         if term or trunc:
             break
     assert term or trunc  # the env's own time limit always ends the episode

@@ -35,7 +35,9 @@ ST_PIECE = 4  # index of the piece containing ST_POS
 ST_QT = 5  # QSS time to reach the current position from the start line, unwrapped [s]
 ST_START = 6  # start position [m]
 ST_FINISH = 7  # distance to travel to the finish [m]
-N_STATE = 8
+ST_OVER_STEPS = 8  # steps of this episode with overspeed
+ST_MAX_EXCESS = 9  # largest overspeed of this episode [m/s]
+N_STATE = 10
 
 # Per-step outputs.
 OUT_EXCESS = 0  # largest speed above the cap over the step's path [m/s]
@@ -64,7 +66,9 @@ CF_PROGRESS_QSS = 11  # 1.0: progress measured in QSS time; 0.0: distance × QSS
 CF_LAPFRAC = 12  # 1.0: observe lap fraction
 CF_PRIV = 13  # 1.0: observe the QSS speed (privileged)
 CF_STALL = 14  # stall fraction: v below this × the QSS speed ends the episode (0: off)
-N_CFG = 15
+CF_GAIN = 15  # pedal = clip(gain × action, −1, 1)
+CF_TIME_LIMIT = 16  # episode clock limit [s] (truncation)
+N_CFG = 17
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)
@@ -288,12 +292,14 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
 
 
 @njit(cache=True, inline="always")
-def _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs, scratch):
-    """One car of ``step_cars``: advance, reward, observe."""
+def _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+              piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated):
+    """One car of ``step_cars``: pedal, advance, reward, stall, episode flags, observe."""
     length = cfg[CF_LENGTH]
     lap = cfg[CF_QSS_LAP]
-    advance_car(states, b, pedals[b], cfg, piece_s, piece_kappa, piece_cap, p, outs)
+    pedal = cfg[CF_GAIN] * actions[b]
+    pedal = 1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal)
+    advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs)
     if cfg[CF_PROGRESS_QSS] > 0.5:
         x_abs = states[b, ST_START] + states[b, ST_TRAV]
         laps = math.floor((x_abs - states[b, ST_POS]) / length + 0.5)
@@ -309,34 +315,57 @@ def _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s,
         if states[b, ST_V] < cfg[CF_STALL] * v_ref:
             outs[b, OUT_STALLED] = 1.0
             outs[b, OUT_CRASHED] = 1.0
-    rewards[b] = (dq - outs[b, OUT_DT] - cfg[CF_W_OVER] * outs[b, OUT_EXCESS]
-                  - cfg[CF_CRASH] * outs[b, OUT_CRASHED])
+    excess = outs[b, OUT_EXCESS]
+    if excess > 0.0:
+        states[b, ST_OVER_STEPS] += 1.0
+        if excess > states[b, ST_MAX_EXCESS]:
+            states[b, ST_MAX_EXCESS] = excess
+    rewards[b] = dq - outs[b, OUT_DT] - cfg[CF_W_OVER] * excess - cfg[CF_CRASH] * outs[b, OUT_CRASHED]
+    term = outs[b, OUT_FINISHED] > 0.5 or outs[b, OUT_CRASHED] > 0.5
+    terminated[b] = term
+    truncated[b] = (not term) and states[b, ST_T] >= cfg[CF_TIME_LIMIT]
     observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
                 scratch)
 
 
 @njit(cache=True)
-def step_cars(states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs):
-    """Advance every car one step; fill outputs, rewards [s] and observations.
+def first_nan(actions):
+    """Index of the first NaN action, or −1."""
+    for b in range(actions.shape[0]):
+        if actions[b] != actions[b]:
+            return b
+    return -1
 
+
+@njit(cache=True)
+def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+              piece_grid, preview_m, outs, rewards, obs, terminated, truncated):
+    """Advance every car one step; fill outputs, rewards [s], episode flags and observations.
+
+    ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
+    Returns −1, or the index of the first NaN action, in which case nothing moved.
     Reward per step (seconds): ΔT_qss − Δt − w_over · excess − crash_penalty · crashed,
     where ΔT_qss is the QSS time for the distance covered (or that distance × T_qss / L).
     """
+    bad = first_nan(actions)
+    if bad >= 0:
+        return bad
     scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in range(states.shape[0]):
-        _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                  piece_grid, preview_m, outs, rewards, obs, scratch)
+        _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                  piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
+    return -1
 
 
 @njit(cache=True, parallel=True)
-def step_cars_parallel(states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                       piece_grid, preview_m, outs, rewards, obs):
-    """``step_cars`` with the cars spread over the CPU cores."""
+def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated):
+    """``step_cars`` with the cars spread over the CPU cores (call ``first_nan`` first)."""
     scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in prange(states.shape[0]):
-        _step_one(b, states, pedals, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                  piece_grid, preview_m, outs, rewards, obs, scratch)
+        _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                  piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
+    return -1
 
 
 PARALLEL_MIN_CARS = 256  # below this the thread start-up costs more than it saves

@@ -123,6 +123,7 @@ class LapEngine:
         cfg[dyn.CF_LAPFRAC] = float(config.observe_lap_fraction)
         cfg[dyn.CF_PRIV] = float(config.privileged_qss)
         cfg[dyn.CF_STALL] = config.stall_fraction
+        cfg[dyn.CF_GAIN] = config.action_gain
         cfg.flags.writeable = False
         self.cfg = cfg
         if not tr.closed and config.laps != 1:
@@ -130,6 +131,9 @@ class LapEngine:
         self.obs_dim = dyn.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \
             + int(config.privileged_qss)
         self.time_limit_s = config.time_limit_factor * self.qss.lap_time_s * config.laps
+        cfg.flags.writeable = True
+        cfg[dyn.CF_TIME_LIMIT] = self.time_limit_s
+        cfg.flags.writeable = False
         self.section_names = [sec.name for sec in tr.sections]
         self.piece_section = np.asarray(tr.piece_section).tolist()
         self.piece_cap_list = self.piece_cap.tolist()
@@ -186,10 +190,20 @@ class LapEngine:
         dyn.observe_cars(states, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
                          self.preview_m, self.p, self.qss_s, self.qss_v, obs)
 
-    def step(self, states, pedals, outs, rewards, obs) -> None:
-        kernel = dyn.step_cars_parallel if states.shape[0] >= dyn.PARALLEL_MIN_CARS else dyn.step_cars
-        kernel(states, pedals, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
-               self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs, rewards, obs)
+    def step(self, states, actions, outs, rewards, obs, terminated, truncated) -> None:
+        """Step every car with raw ``actions`` (n,), pedal = clip(gain × action); NaN refused."""
+        if states.shape[0] >= dyn.PARALLEL_MIN_CARS:
+            kernel = dyn.step_cars_parallel
+            bad = dyn.first_nan(actions)
+        else:
+            kernel, bad = dyn.step_cars, -1  # checks inside
+        if bad < 0:
+            bad = kernel(states, actions, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
+                         self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs,
+                         rewards, obs, terminated, truncated)
+        if bad >= 0:
+            raise InputError(f"FSLap action: pedal of car {bad} is NaN (allowed: a number in [−1, 1]; "
+                             "±inf and out-of-range values are clipped)")
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4) -> np.ndarray:
         """QSS-following pedals (see ``dynamics.reference_pedals``)."""
@@ -210,29 +224,32 @@ def _piece_grid(qss: QSSResult) -> np.ndarray:
     return np.ascontiguousarray(np.column_stack([first, counts, spacing, starts]))
 
 
-def _scalar_pedal(action: Any, gain: float = 1.0) -> float:
-    """One pedal value: gain × action, ±inf and out-of-range clipped to [−1, 1]; NaN refused."""
+def _scalar_action(action: Any) -> float:
+    """One raw action as a float (the kernel applies gain and clipping); NaN refused."""
     if type(action) is np.ndarray and action.size == 1:
         x = float(action.reshape(-1)[0])
     elif isinstance(action, (float, int, np.floating, np.integer)):
         x = float(action)
     else:
-        return float(sanitize_pedals(action, 1, gain)[0])
+        x = float(as_actions(action, 1)[0])
     if x != x:
-        sanitize_pedals(x, 1)  # raises the NaN error
-    x *= gain
-    return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-
-
-def sanitize_pedals(action: Any, n: int, gain: float = 1.0) -> np.ndarray:
-    """Pedals as float64 (n,): gain × action, ±inf and out-of-range clipped to [−1, 1]; NaN refused."""
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape[0] != n:
-        raise InputError(f"FSLap action: expected {n} pedal value(s), got shape {np.shape(action)}")
-    if np.isnan(a).any():
         raise InputError("FSLap action: pedal is NaN (allowed: a number in [−1, 1]; ±inf and "
                          "out-of-range values are clipped)")
-    return np.clip(a * gain if gain != 1.0 else a, -1.0, 1.0)
+    return x
+
+
+def as_actions(action: Any, n: int) -> np.ndarray:
+    """Raw actions as a flat float array of n values (a view where possible)."""
+    a = np.asarray(action)
+    if a.dtype not in (np.float32, np.float64):
+        try:
+            a = a.astype(np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"FSLap action: expected numbers, got {action!r}") from None
+    a = a.reshape(-1)
+    if a.shape[0] != n:
+        raise InputError(f"FSLap action: expected {n} pedal value(s), got shape {np.shape(action)}")
+    return a if a.flags.c_contiguous else np.ascontiguousarray(a)
 
 
 class FSLapEnv(gym.Env):
@@ -366,7 +383,9 @@ class FSLapEnv(gym.Env):
         self._states = np.zeros((1, dyn.N_STATE))
         self._outs = np.zeros((1, dyn.N_OUT))
         self._rewards = np.zeros(1)
-        self._pedal = np.zeros(1)
+        self._action = np.zeros(1)
+        self._term = np.zeros(1, dtype=np.bool_)
+        self._trunc = np.zeros(1, dtype=np.bool_)
         self._obs = np.zeros((1, e.obs_dim), dtype=np.float32)
         self._episode: dict[str, Any] = {}
         self._renderer = None
@@ -377,8 +396,7 @@ class FSLapEnv(gym.Env):
         e = self.engine
         self._states[0] = e.start_state(self.np_random, options)
         e.observe(self._states, self._obs)
-        self._episode = {"overspeed_steps": 0, "max_overspeed_m_s": 0.0, "penalty_s": 0.0,
-                         "trace_s": [self._states[0, dyn.ST_START]], "trace_v": [self._states[0, dyn.ST_V]],
+        self._episode = {"trace_s": [self._states[0, dyn.ST_START]], "trace_v": [self._states[0, dyn.ST_V]],
                          "trace_pedal": [], "trace_t": [0.0]}
         if self._renderer is not None:
             self._renderer.reset()
@@ -388,25 +406,19 @@ class FSLapEnv(gym.Env):
 
     def step(self, action):
         e = self.engine
-        pedal = self._pedal
-        pedal[0] = _scalar_pedal(action, e.action_gain)
-        e.step(self._states, pedal, self._outs, self._rewards, self._obs)
+        x = _scalar_action(action)
+        self._action[0] = x
+        e.step(self._states, self._action, self._outs, self._rewards, self._obs, self._term, self._trunc)
         st = self._states[0].tolist()
         out = self._outs[0].tolist()
         ep = self._episode
-        excess = out[dyn.OUT_EXCESS]
-        if excess > 0:
-            ep["overspeed_steps"] += 1
-            if excess > ep["max_overspeed_m_s"]:
-                ep["max_overspeed_m_s"] = excess
         ep["trace_s"].append(st[dyn.ST_START] + st[dyn.ST_TRAV])
         ep["trace_v"].append(st[dyn.ST_V])
-        ep["trace_pedal"].append(pedal[0])
+        pedal = e.action_gain * x
+        ep["trace_pedal"].append(1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal))
         ep["trace_t"].append(st[dyn.ST_T])
-        finished = out[dyn.OUT_FINISHED] > 0.5
-        crashed = out[dyn.OUT_CRASHED] > 0.5
-        terminated = finished or crashed
-        truncated = not terminated and st[dyn.ST_T] >= e.time_limit_s
+        terminated = bool(self._term[0])
+        truncated = bool(self._trunc[0])
         info = self._info(st, out, terminated or truncated)
         if self.render_mode == "human":
             self.render()
@@ -435,7 +447,6 @@ class FSLapEnv(gym.Env):
             },
         }
         if done:
-            ep = self._episode
             qss_total = e.qss.lap_time_s * e.config.laps
             info["lap"] = {
                 "finished": finished,
@@ -446,8 +457,8 @@ class FSLapEnv(gym.Env):
                 "ratio_to_qss": st[dyn.ST_T] / qss_total
                 if finished and st[dyn.ST_START] == 0.0 else math.nan,
                 "distance_m": st[dyn.ST_TRAV],
-                "overspeed_steps": ep["overspeed_steps"],
-                "max_overspeed_m_s": ep["max_overspeed_m_s"],
+                "overspeed_steps": int(st[dyn.ST_OVER_STEPS]),
+                "max_overspeed_m_s": st[dyn.ST_MAX_EXCESS],
                 "start_s_m": st[dyn.ST_START],
             }
         return info
@@ -504,4 +515,4 @@ class FSLapDiscreteEnv(FSLapEnv):
         k = int(np.asarray(action).reshape(-1)[0])
         if not 0 <= k < len(self.levels):
             raise InputError(f"FSLapDiscrete action: {k} is outside 0…{len(self.levels) - 1}")
-        return super().step(self.levels[k])
+        return super().step(self.levels[k] / self.engine.action_gain)

@@ -512,7 +512,7 @@ def load_track(name_or_path: str | Path | Track) -> Track:
     if not path.exists():
         raise InputError(f"{path}: track file not found")
     if path.is_dir():
-        raise InputError(f"{path}: is a folder, not a track file")
+        raise InputError(f"{path}: cannot read: is a folder, not a track file")
     return _load_track_file(str(path.resolve()), path.stat().st_mtime_ns, str(path))
 
 

@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fs_lap_env import dynamics as dyn
-from fs_lap_env.env import LapConfig, LapEngine, sanitize_pedals
+from fs_lap_env.env import LapConfig, LapEngine, as_actions
 from fs_lap_env.errors import InputError
 
 
@@ -35,8 +35,8 @@ class _Batch:
         self.rewards = np.zeros(n)
         self.obs = np.zeros((n, engine.obs_dim), dtype=np.float32)
         self.rngs = [seeding.np_random(None)[0] for _ in range(n)]
-        self.overspeed_steps = np.zeros(n, dtype=np.int64)
-        self.max_overspeed = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=np.bool_)
+        self.truncated = np.zeros(n, dtype=np.bool_)
 
     def seed(self, seed: int | Sequence[int] | None) -> None:
         if seed is None:
@@ -50,26 +50,17 @@ class _Batch:
         e = self.engine
         for i in idx:
             self.states[i] = e.start_state(self.rngs[i], options)
-        self.overspeed_steps[idx] = 0
-        self.max_overspeed[idx] = 0.0
         self.outs[idx] = 0.0
         sub = self.states[idx]
         obs = np.zeros((len(idx), e.obs_dim), dtype=np.float32)
         e.observe(sub, obs)
         self.obs[idx] = obs
 
-    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pedals = sanitize_pedals(actions, self.n, self.engine.action_gain)
-        e = self.engine
-        e.step(self.states, pedals, self.outs, self.rewards, self.obs)
-        excess = self.outs[:, dyn.OUT_EXCESS]
-        self.overspeed_steps += excess > 0
-        np.maximum(self.max_overspeed, excess, out=self.max_overspeed)
-        finished = self.outs[:, dyn.OUT_FINISHED] > 0.5
-        crashed = self.outs[:, dyn.OUT_CRASHED] > 0.5
-        terminated = finished | crashed
-        truncated = ~terminated & (self.states[:, dyn.ST_T] >= e.time_limit_s)
-        return terminated, truncated, finished & ~crashed
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Step all cars; (terminated, truncated) arrays (the batch's own buffers)."""
+        self.engine.step(self.states, as_actions(actions, self.n), self.outs, self.rewards, self.obs,
+                         self.terminated, self.truncated)
+        return self.terminated, self.truncated
 
     def lap_info(self, i: int) -> dict[str, Any]:
         e, st, out = self.engine, self.states[i], self.outs[i]
@@ -85,8 +76,8 @@ class _Batch:
             "ratio_to_qss": float(st[dyn.ST_T]) / qss_total
             if finished and st[dyn.ST_START] == 0.0 else math.nan,
             "distance_m": float(st[dyn.ST_TRAV]),
-            "overspeed_steps": int(self.overspeed_steps[i]),
-            "max_overspeed_m_s": float(self.max_overspeed[i]),
+            "overspeed_steps": int(st[dyn.ST_OVER_STEPS]),
+            "max_overspeed_m_s": float(st[dyn.ST_MAX_EXCESS]),
             "start_s_m": float(st[dyn.ST_START]),
         }
 
@@ -129,7 +120,8 @@ class FSLapVectorEnv(VectorEnv):
 
     def step(self, actions):
         b = self._batch
-        terminated, truncated, _success = b.step(actions)
+        term, trunc = b.step(actions)
+        terminated, truncated = term.copy(), trunc.copy()
         rewards = b.rewards.copy()
         info: dict[str, Any] = {}
         ended = terminated | truncated
@@ -210,14 +202,15 @@ class FSLapSB3VecEnv(_SB3VecEnv):
 
     def step_wait(self):
         b = self._batch
-        terminated, truncated, success = b.step(self._actions)
+        terminated, truncated = b.step(self._actions)
         rewards = b.rewards.astype(np.float32)
         dones = terminated | truncated
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if dones.any():
             idx = np.flatnonzero(dones)
             for i in idx:
-                infos[i] = {"terminal_observation": b.obs[i].copy(), "is_success": bool(success[i]),
+                success = b.outs[i, dyn.OUT_FINISHED] > 0.5 and b.outs[i, dyn.OUT_CRASHED] < 0.5
+                infos[i] = {"terminal_observation": b.obs[i].copy(), "is_success": bool(success),
                             "TimeLimit.truncated": bool(truncated[i]), "lap": b.lap_info(i)}
             b.reset_cars(idx)
         return b.obs.copy(), rewards, dones, infos

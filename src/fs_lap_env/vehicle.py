@@ -279,25 +279,35 @@ def longitudinal_grip(v: float, kappa: float, p: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
-def accel_max(v: float, kappa: float, p: np.ndarray) -> float:
-    """Full-throttle acceleration a⁺(v, κ) [m/s²] (may be < 0 above top speed)."""
+def _accel_max_with(v: float, kappa: float, p: np.ndarray, resistance: float) -> float:
     f = engine_force(v, p)
     if p[P_TRACTION_GRIP] > 0.5:
         g = longitudinal_grip(v, kappa, p)
         if g < f:
             f = g
-    a = (f - resistance_force(v, p)) / p[P_MASS]
+    a = (f - resistance) / p[P_MASS]
     if p[P_FLOOR_ZERO] > 0.5 and a < 0.0:
         a = 0.0
     return a
 
 
 @njit(cache=True, inline="always")
-def decel_max(v: float, kappa: float, p: np.ndarray) -> float:
-    """Full-brake deceleration a⁻(v, κ) > 0 [m/s²]."""
+def _decel_max_with(v: float, kappa: float, p: np.ndarray, resistance: float) -> float:
     if p[P_BRAKE_CONST] > 0.0:
         return p[P_BRAKE_CONST]
-    return (longitudinal_grip(v, kappa, p) + resistance_force(v, p)) / p[P_MASS]
+    return (longitudinal_grip(v, kappa, p) + resistance) / p[P_MASS]
+
+
+@njit(cache=True, inline="always")
+def accel_max(v: float, kappa: float, p: np.ndarray) -> float:
+    """Full-throttle acceleration a⁺(v, κ) [m/s²] (may be < 0 above top speed)."""
+    return _accel_max_with(v, kappa, p, resistance_force(v, p))
+
+
+@njit(cache=True, inline="always")
+def decel_max(v: float, kappa: float, p: np.ndarray) -> float:
+    """Full-brake deceleration a⁻(v, κ) > 0 [m/s²]."""
+    return _decel_max_with(v, kappa, p, resistance_force(v, p))
 
 
 @njit(cache=True, inline="always")
@@ -313,10 +323,13 @@ def pedal_accel(pedal: float, v: float, kappa: float, p: np.ndarray) -> float:
     Linear between the envelope points: +1 → a⁺(v, κ), 0 → −a_coast(v),
     −1 → −a⁻(v, κ). With the paper's floor the coast is never above a⁺.
     """
-    c = -coast_decel(v, p)
-    if pedal >= 0.0:
-        return c + pedal * (accel_max(v, kappa, p) - c)
-    return c + (-pedal) * (-decel_max(v, kappa, p) - c)
+    resistance = resistance_force(v, p)
+    c = -resistance / p[P_MASS]
+    if pedal > 0.0:
+        return c + pedal * (_accel_max_with(v, kappa, p, resistance) - c)
+    if pedal == 0.0:
+        return c
+    return c + (-pedal) * (-_decel_max_with(v, kappa, p, resistance) - c)
 
 
 @njit(cache=True)
