@@ -332,6 +332,7 @@ class FSLapEnv(gym.Env):
     (21,)
     >>> round(info["qss_lap_time_s"], 2)
     68.11
+
     ```
 
     | Argument | Default | Meaning |

@@ -125,16 +125,17 @@ def plot_learning_curve(steps: np.ndarray, lap_times: np.ndarray, qss_lap_s: flo
     lap = np.asarray(lap_times, dtype=float)
     ok = np.isfinite(lap) if clean is None else np.asarray(clean, bool) & np.isfinite(lap)
     ax.plot(steps[ok], lap[ok], "o-", ms=3, color="tab:orange", label="evaluation lap (clean)")
-    if (~ok).any():
-        ax.scatter(steps[~ok], np.full((~ok).sum(), qss_lap_s * 1.0), marker="x", color="tab:red",
-                   label="no clean lap (off track / unfinished)")
     ax.axhline(qss_lap_s, color="tab:blue", lw=1.2, label=f"QSS optimum {qss_lap_s:.3f} s")
     ax.axhline(1.01 * qss_lap_s, color="tab:blue", lw=0.8, ls="--", label="1.01 × QSS")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("lap time [s]")
+    low = qss_lap_s * 0.99
     if ok.any():
         hi = min(float(np.nanmax(lap[ok])), 1.3 * qss_lap_s)
-        ax.set_ylim(qss_lap_s * 0.995, max(hi, 1.03 * qss_lap_s))
+        ax.set_ylim(low, max(hi, 1.03 * qss_lap_s))
+    if (~ok).any():
+        ax.scatter(steps[~ok], np.full((~ok).sum(), low + 0.002 * qss_lap_s), marker="x", color="tab:red",
+                   clip_on=False, label="no clean lap (off track / unfinished)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title)

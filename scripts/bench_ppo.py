@@ -1,0 +1,61 @@
+"""PPO throughput: Stable-Baselines3 PPO on the batched env against the same env under
+DummyVecEnv (one FSLapEnv per sub-env), same hyperparameters, same run.
+
+    python scripts/bench_ppo.py [--steps 65536] [--config agents/ppo_fb2020_ojaswat2020.yml]
+
+Reports env-steps per second of ``model.learn`` (rollouts and updates together) and the
+rollout collection alone (``n_steps × n_envs`` steps of policy inference + env steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+from fs_lap_env.env import FSLapEnv
+from fs_lap_env.training import load_agent_config
+from fs_lap_env.vector_env import FSLapSB3VecEnv
+
+
+def run(vec, cfg, steps: int) -> tuple[float, float]:
+    model = PPO(cfg.policy, VecMonitor(vec), seed=cfg.seed, device="cpu", verbose=0, **cfg.ppo_kwargs)
+    t = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    learn = model.num_timesteps / (time.perf_counter() - t)
+    # Rollout collection alone.
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Noop(BaseCallback):
+        def _on_step(self):
+            return True
+
+    cb = Noop()
+    cb.init_callback(model)
+    model._last_obs = model.env.reset()
+    t = time.perf_counter()
+    model.collect_rollouts(model.env, cb, model.rollout_buffer, n_rollout_steps=model.n_steps)
+    rollout = model.n_steps * model.n_envs / (time.perf_counter() - t)
+    return learn, rollout
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="agents/ppo_fb2020_ojaswat2020.yml")
+    ap.add_argument("--steps", type=int, default=65_536)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    cfg = load_agent_config(args.config)
+    batched = run(FSLapSB3VecEnv(num_envs=cfg.n_envs, seed=cfg.seed, **cfg.env_kwargs), cfg, args.steps)
+    dummy = run(DummyVecEnv([lambda: FSLapEnv(**cfg.env_kwargs) for _ in range(cfg.n_envs)]), cfg, args.steps)
+    print(f"PPO, {cfg.n_envs} envs, {args.steps} steps, config {args.config}")
+    print(f"{'':<28} {'batched':>12} {'DummyVecEnv':>12} {'ratio':>7}")
+    print(f"{'learn() env-steps/s':<28} {batched[0]:>12,.0f} {dummy[0]:>12,.0f} {batched[0] / dummy[0]:>7.2f}")
+    print(f"{'rollout env-steps/s':<28} {batched[1]:>12,.0f} {dummy[1]:>12,.0f} {batched[1] / dummy[1]:>7.2f}")
+
+
+if __name__ == "__main__":
+    main()
