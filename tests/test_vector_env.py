@@ -263,9 +263,9 @@ def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
                 assert v_info[k][i] == inf[k], (t, i, k)
             if te or tr:
                 assert v_info["_lap"][i]
+                assert v_info["lap"].keys() == inf["lap"].keys()
                 for k, val in inf["lap"].items():
-                    if k in v_info["lap"]:
-                        assert same(v_info["lap"][k][i].item(), val), (k, v_info["lap"][k][i], val)
+                    assert same(v_info["lap"][k][i].item(), val), (k, v_info["lap"][k][i], val)
                 ends["finished" if inf["lap"]["finished"] else ("crashed" if te else "truncated")] += 1
                 done[i] = True
             elif "_lap" in v_info:

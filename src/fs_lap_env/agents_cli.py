@@ -131,9 +131,9 @@ def _cmd_evaluate(args) -> int:
                       "delta_s": s.delta_s} for s in cmp.segments],
     }
     if args.json:
-        from fs_lap_env.analysis import _finite
+        from fs_lap_env.analysis import finite_json
 
-        print(json.dumps(_finite(out), indent=2))
+        print(json.dumps(finite_json(out), indent=2))
         return 0
     status = "finished" if lap["finished"] else ("left the track" if lap["crashed"] else "did not finish (time limit)")
     print(f"agent {label} on {out['track']} with {out['vehicle']}: {status}")
@@ -164,9 +164,9 @@ def _cmd_compare(args) -> int:
     cmp = compare_lap(env.qss, res["trace"], lap["finished"], lap["overspeed_steps"],
                       lap["max_overspeed_m_s"], brake_threshold=args.brake_threshold)
     if args.json == "-":
-        from fs_lap_env.analysis import _finite
+        from fs_lap_env.analysis import finite_json
 
-        print(json.dumps(_finite(cmp.to_dict()), indent=2))
+        print(json.dumps(finite_json(cmp.to_dict()), indent=2))
     else:
         print(f"agent {label} · track {env.engine.track.name} · vehicle {env.engine.vehicle.name}")
         print(format_comparison(cmp))

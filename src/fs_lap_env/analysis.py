@@ -85,7 +85,7 @@ class LapComparison:
         }
 
     def write_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(_finite(self.to_dict()), indent=2))
+        Path(path).write_text(json.dumps(finite_json(self.to_dict()), indent=2))
 
     def write_csv(self, path: str | Path) -> None:
         """Braking-zone rows, then segment rows (with a ``table`` column telling them apart)."""
@@ -111,13 +111,14 @@ def _cell(x):
     return x
 
 
-def _finite(obj):
+def finite_json(obj):
+    """``obj`` with NaN and ±inf floats replaced by None, so it is valid JSON."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     return obj
 
 

@@ -24,6 +24,17 @@ def _plt():
     return plt
 
 
+def _save(fig, path: str | Path) -> Path:
+    """Lay out, write as PNG (creating the folder) and close a figure."""
+    plt = _plt()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def _cap_ceiling(qss: "QSSResult") -> float:
     return 1.15 * float(np.max(qss.v_m_s)) + 1.0
 
@@ -68,12 +79,7 @@ def plot_qss(qss: "QSSResult", path: str | Path, title: str | None = None) -> Pa
     ax.set_title(title or f"{qss.track.name} · {qss.vehicle.name} · {qss.start} lap "
                  f"{qss.lap_time_s:.3f} s")
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_comparison(qss: "QSSResult", agent_s: np.ndarray, agent_v: np.ndarray,
@@ -102,12 +108,7 @@ def plot_comparison(qss: "QSSResult", agent_s: np.ndarray, agent_v: np.ndarray,
     axd.set_ylabel("Δt agent − QSS [s]")
     axd.set_xlabel("distance from start line s [m]")
     axd.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _cumulative_time(s: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -139,12 +140,7 @@ def plot_learning_curve(steps: np.ndarray, lap_times: np.ndarray, qss_lap_s: flo
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 class EpisodeRenderer:

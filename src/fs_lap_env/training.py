@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from fs_lap_env.analysis import finite_json
 from fs_lap_env.errors import InputError
 
 ENV_ID = "FSLap-v0"
@@ -276,19 +277,9 @@ def train(config: AgentConfig, run_dir: str | Path, resume: bool = False, total_
         "best_eval": max(best, key=lambda h: h["return"]) if best else None,
         "evaluations": len(history),
     }
-    (run_dir / "record.json").write_text(json.dumps(_finite(record), indent=2))
+    (run_dir / "record.json").write_text(json.dumps(finite_json(record), indent=2))
     vec.close()
     return record
-
-
-def _finite(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _cpu_count() -> int:
