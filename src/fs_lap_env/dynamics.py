@@ -339,10 +339,11 @@ def first_nan(actions):
 
 @njit(cache=True)
 def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs, terminated, truncated):
+              piece_grid, preview_m, outs, rewards, obs, terminated, truncated, scratch):
     """Advance every car one step; fill outputs, rewards [s], episode flags and observations.
 
     ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
+    ``scratch`` is a work array of shape (cars, preview points).
     Returns −1, or the index of the first NaN action, in which case nothing moved.
     Reward per step (seconds): ΔT_qss − Δt − w_over · excess − crash_penalty · crashed,
     where ΔT_qss is the QSS time for the distance covered (or that distance × T_qss / L).
@@ -350,7 +351,6 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, q
     bad = first_nan(actions)
     if bad >= 0:
         return bad
-    scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in range(states.shape[0]):
         _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
                   piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
@@ -359,9 +359,8 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, q
 
 @njit(cache=True, parallel=True)
 def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated):
+                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated, scratch):
     """``step_cars`` with the cars spread over the CPU cores (call ``first_nan`` first)."""
-    scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in prange(states.shape[0]):
         _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
                   piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
