@@ -50,6 +50,8 @@ OUT_DS = 6  # distance covered [m]
 OUT_STALLED = 7  # 1.0 when the car fell below the stall speed (ends the episode like a crash)
 N_OUT = 8
 
+N_WORK = 2  # per-car scratch of the step kernels: the sub-step's accelerations a(v), a(v_half)
+
 # Configuration vector.
 CF_DT = 0
 CF_NSUB = 1
@@ -108,120 +110,157 @@ def _interp_grid(x, grid_s, grid_v):
 
 
 @njit(cache=True, inline="always")
-def advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs):
-    """Advance car ``b`` (row of ``states``, modified in place) by one control step of cfg[CF_DT].
+def _pedal(cfg, action):
+    """pedal = clip(gain × action, −1, 1)."""
+    pedal = cfg[CF_GAIN] * action
+    return 1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal)
 
-    Rows are indexed, not sliced, so the parallel kernel shares no array views.
+
+@njit(cache=True, inline="always")
+def _begin_step(outs, b):
+    """Clear car ``b``'s step outputs that its sub-steps accumulate."""
+    outs[b, OUT_EXCESS] = 0.0
+    outs[b, OUT_EXCESS_REL] = 0.0
+    outs[b, OUT_FINISHED] = 0.0
+    outs[b, OUT_CRASHED] = 0.0
+    outs[b, OUT_DT] = 0.0
+    outs[b, OUT_DS] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _moving(outs, b):
+    """False once car ``b``'s step has finished or crashed: its later sub-steps do nothing."""
+    return outs[b, OUT_FINISHED] < 0.5 and outs[b, OUT_CRASHED] < 0.5
+
+
+@njit(cache=True, inline="always")
+def _accel(states, b, pedal, v, piece_kappa, p):
+    """Acceleration of car ``b`` at speed ``v`` on its current piece."""
+    return pedal_accel(pedal, v, piece_kappa[int(states[b, ST_PIECE])], p)
+
+
+@njit(cache=True, inline="always")
+def _midpoint_accel(states, b, pedal, h, a0, piece_kappa, p):
+    """Midpoint rule: the acceleration at the half-step speed v + ½ h a0, a0 = a(v)."""
+    v = states[b, ST_V]
+    v_half = v + 0.5 * a0 * h
+    return _accel(states, b, pedal, v_half if v_half > 0.0 else 0.0, piece_kappa, p)
+
+
+@njit(cache=True, inline="always")
+def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
+    """Rest of one sub-step of length h of car ``b``, given a0 = a(v) and the midpoint
+    acceleration ``a`` (held over the sub-step): move, finish line, overspeed, scrub.
+
+    The car's state lives in row ``b`` of ``states`` and its step totals in row ``b`` of
+    ``outs`` (cleared by ``_begin_step``). Rows are indexed, not sliced, so the parallel
+    kernel shares no array views.
     """
-    dt = cfg[CF_DT]
-    nsub = int(cfg[CF_NSUB])
-    h = dt / nsub
     closed = cfg[CF_CLOSED] > 0.5
     length = cfg[CF_LENGTH]
-    finish = states[b, ST_FINISH]
-    tol = cfg[CF_TOL]
     npieces = piece_kappa.shape[0]
     pos = states[b, ST_POS]
-    trav = states[b, ST_TRAV]
     v = states[b, ST_V]
     i = int(states[b, ST_PIECE])
-    excess = 0.0
-    excess_rel = 0.0
-    elapsed = 0.0
-    finished = 0.0
-    crashed = 0.0
-    dist = 0.0
-    for _k in range(nsub):
-        kap = piece_kappa[i]
-        a = pedal_accel(pedal, v, kap, p)
-        if v <= 0.0 and a <= 0.0:
-            v = 0.0
-            elapsed += h
-            continue
-        # Midpoint rule: the acceleration at the half-step speed, held over the sub-step.
-        v_half = v + 0.5 * a * h
-        a = pedal_accel(pedal, v_half if v_half > 0.0 else 0.0, kap, p)
-        hh = h
-        v1 = v + a * hh
-        if v1 < 0.0:
-            hh = v / (-a)
-            v1 = 0.0
-        ds = 0.5 * (v + v1) * hh
-        rem = finish - trav
-        if ds >= rem:
-            # The finish line lies inside this sub-step: rem = v τ + ½ a τ².
-            if abs(a) < 1e-12:
-                tau = rem / v
-            else:
-                disc = v * v + 2.0 * a * rem
-                tau = (-v + math.sqrt(max(disc, 0.0))) / a
-            hh = min(max(tau, 0.0), hh)
-            v1 = max(v + a * hh, 0.0)
-            ds = rem
-            finished = 1.0
-        # Overspeed over the path [pos, pos + ds]: w(x) = v² + 2 a x is monotone in x.
-        w0 = v * v
-        x_lo = 0.0
-        j = i
-        offset = 0.0
-        while True:
-            end_rel = piece_s[j + 1] + offset - pos
-            x_hi = min(end_rel, ds)
-            vmax = math.sqrt(max(w0 + 2.0 * a * x_lo, w0 + 2.0 * a * x_hi, 0.0))
-            cap = piece_cap[j]
-            if vmax > cap + 1e-9:  # below 1 nm/s is rounding, not overspeed
+    if v <= 0.0 and a0 <= 0.0:  # at rest and not pulling away
+        states[b, ST_V] = 0.0
+        outs[b, OUT_DT] += h
+        return
+    hh = h
+    v1 = v + a * hh
+    if v1 < 0.0:
+        hh = v / (-a)
+        v1 = 0.0
+    ds = 0.5 * (v + v1) * hh
+    rem = states[b, ST_FINISH] - states[b, ST_TRAV]
+    if ds >= rem:
+        # The finish line lies inside this sub-step: rem = v τ + ½ a τ².
+        if abs(a) < 1e-12:
+            tau = rem / v
+        else:
+            disc = v * v + 2.0 * a * rem
+            tau = (-v + math.sqrt(max(disc, 0.0))) / a
+        hh = min(max(tau, 0.0), hh)
+        v1 = max(v + a * hh, 0.0)
+        ds = rem
+        outs[b, OUT_FINISHED] = 1.0
+    # Overspeed over the path [pos, pos + ds]: w(x) = v² + 2 a x is monotone in x.
+    excess = outs[b, OUT_EXCESS]
+    excess_rel = outs[b, OUT_EXCESS_REL]
+    w0 = v * v
+    x_lo = 0.0
+    j = i
+    offset = 0.0
+    while True:
+        end_rel = piece_s[j + 1] + offset - pos
+        x_hi = min(end_rel, ds)
+        wmax = max(w0 + 2.0 * a * x_lo, w0 + 2.0 * a * x_hi, 0.0)
+        cap = piece_cap[j]
+        lim = cap + 1e-9  # below 1 nm/s is rounding, not overspeed
+        # sqrt(wmax) > lim is impossible below lim² (1 − 1e-15) (a margin for the roundings),
+        # so the square root is taken only near or above the cap.
+        if wmax >= lim * lim * (1.0 - 1e-15):
+            vmax = math.sqrt(wmax)
+            if vmax > lim:
                 e = vmax - cap
                 if e > excess:
                     excess = e
                 if e / cap > excess_rel:
                     excess_rel = e / cap
-            if end_rel >= ds:
+        if end_rel >= ds:
+            break
+        x_lo = end_rel
+        j += 1
+        if j >= npieces:
+            if not closed:
                 break
-            x_lo = end_rel
-            j += 1
-            if j >= npieces:
-                if not closed:
-                    break
-                j = 0
-                offset += length
-        # Move.
-        pos += ds
-        trav += ds
-        dist += ds
-        elapsed += hh
-        v = v1
-        if closed:
-            if pos >= length:
-                pos -= length
-                i = 0
-        else:
-            if pos > length:
-                pos = length
-        while i < npieces - 1 and pos >= piece_s[i + 1]:
-            i += 1
-        if v > piece_cap[i]:
-            v = piece_cap[i]  # tyres slide: the excess is scrubbed
-        if cfg[CF_TERMINATE] > 0.5 and excess_rel > tol:
-            crashed = 1.0
-            break
-        if finished > 0.5:
-            break
-    states[b, ST_POS] = pos
-    states[b, ST_TRAV] = trav
-    states[b, ST_V] = v
-    states[b, ST_T] += elapsed
-    states[b, ST_PIECE] = i
+            j = 0
+            offset += length
     outs[b, OUT_EXCESS] = excess
     outs[b, OUT_EXCESS_REL] = excess_rel
-    outs[b, OUT_FINISHED] = finished
-    outs[b, OUT_CRASHED] = crashed
-    outs[b, OUT_DT] = elapsed
-    outs[b, OUT_DS] = dist
+    # Move.
+    pos += ds
+    states[b, ST_TRAV] += ds
+    outs[b, OUT_DS] += ds
+    outs[b, OUT_DT] += hh
+    v = v1
+    if closed:
+        if pos >= length:
+            pos -= length
+            i = 0
+    else:
+        if pos > length:
+            pos = length
+    while i < npieces - 1 and pos >= piece_s[i + 1]:
+        i += 1
+    if v > piece_cap[i]:
+        v = piece_cap[i]  # tyres slide: the excess is scrubbed
+    states[b, ST_POS] = pos
+    states[b, ST_V] = v
+    states[b, ST_PIECE] = i
+    if cfg[CF_TERMINATE] > 0.5 and excess_rel > cfg[CF_TOL]:
+        outs[b, OUT_CRASHED] = 1.0
 
 
 @njit(cache=True, inline="always")
-def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
-                scratch):
+def advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs):
+    """Advance car ``b`` (row of ``states``, modified in place) by one control step of cfg[CF_DT].
+
+    Fills ``outs[b]``'s excess, finished, crashed, Δt and Δs. The step kernels run the
+    same sub-steps, stage by stage over all cars (see ``_step_range``).
+    """
+    h = cfg[CF_DT] / int(cfg[CF_NSUB])
+    _begin_step(outs, b)
+    for _k in range(int(cfg[CF_NSUB])):
+        if _moving(outs, b):
+            a0 = _accel(states, b, pedal, states[b, ST_V], piece_kappa, p)
+            a = _midpoint_accel(states, b, pedal, h, a0, piece_kappa, p)
+            _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs)
+    states[b, ST_T] += outs[b, OUT_DT]
+
+
+@njit(cache=True, inline="always")
+def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs):
     """Write car ``b``'s observation vector (float32) into row ``b`` of ``obs``.
 
     Layout: [v, cap here, margin 10 (cap − v)/cap, braking need, gear, preview caps…,
@@ -230,6 +269,7 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     preview intervals (each piece updates only the intervals it overlaps).
     """
     vs = cfg[CF_VSCALE]
+    inv_vs = 1.0 / vs
     closed = cfg[CF_CLOSED] > 0.5
     length = cfg[CF_LENGTH]
     npieces = piece_kappa.shape[0]
@@ -240,42 +280,40 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     capc = CAP_CLIP * vs
     nprev = preview_m.shape[0]
     dmax = preview_m[nprev - 1]
-    mins = scratch[b]
+    # The preview minima are kept in obs itself, as float32 caps / vs: scaling by 1/vs and
+    # rounding to float32 both keep order, so the minimum of the rounded values is the
+    # rounded minimum.
     for k in range(nprev):
-        mins[k] = capc
+        obs[b, N_BASE_OBS + k] = np.float32(capc * inv_vs)
     need = 0.0
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
     j = i
     offset = 0.0
-    k0 = 0  # first preview interval not yet wholly behind the current piece's start
     while True:
         start_rel = piece_s[j] + offset - pos
         if start_rel > dmax:
             break
         end_rel = piece_s[j + 1] + offset - pos
         cap = piece_cap[j]
-        while k0 < nprev and preview_m[k0] <= start_rel:
-            k0 += 1
-        k = k0
-        while k < nprev:
-            if cap < mins[k]:
-                mins[k] = cap
-            if preview_m[k] >= end_rel:
-                break
-            k += 1
-        if start_rel > 0.0 and v > cap:
-            nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
-            if nd > need:
-                need = nd
+        cap_obs = np.float32(cap * inv_vs)
+        # The piece [start_rel, end_rel) meets interval (d[k-1], d[k]] when d[k] > start_rel
+        # and d[k-1] < end_rel; a branch-free (vectorised) pass over all the intervals.
+        cur = obs[b, N_BASE_OBS]
+        obs[b, N_BASE_OBS] = min(cur, cap_obs) if preview_m[0] > start_rel else cur
+        for k in range(1, nprev):
+            cur = obs[b, N_BASE_OBS + k]
+            meets = (preview_m[k] > start_rel) & (preview_m[k - 1] < end_rel)
+            obs[b, N_BASE_OBS + k] = min(cur, cap_obs) if meets else cur
+        # Braking need of a slower piece ahead (computed always, used only then: no branch).
+        nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
+        if start_rel > 0.0 and v > cap and nd > need:
+            need = nd
         j += 1
         if j >= npieces:
             if not closed:
                 break
             j = 0
             offset += length
-    inv_vs = 1.0 / vs
-    for k in range(nprev):
-        obs[b, N_BASE_OBS + k] = mins[k] * inv_vs
     obs[b, 0] = v * inv_vs
     obs[b, 1] = min(cap_here, capc) * inv_vs
     cap_obs = min(cap_here, capc)
@@ -292,14 +330,11 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
 
 
 @njit(cache=True, inline="always")
-def _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated):
-    """One car of ``step_cars``: pedal, advance, reward, stall, episode flags, observe."""
+def _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated):
+    """After car ``b``'s sub-steps: clock, reward, stall, episode stats and flags."""
+    states[b, ST_T] += outs[b, OUT_DT]
     length = cfg[CF_LENGTH]
     lap = cfg[CF_QSS_LAP]
-    pedal = cfg[CF_GAIN] * actions[b]
-    pedal = 1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal)
-    advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs)
     if cfg[CF_PROGRESS_QSS] > 0.5:
         x_abs = states[b, ST_START] + states[b, ST_TRAV]
         laps = math.floor((x_abs - states[b, ST_POS]) / length + 0.5)
@@ -324,11 +359,47 @@ def _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s
     term = outs[b, OUT_FINISHED] > 0.5 or outs[b, OUT_CRASHED] > 0.5
     terminated[b] = term
     truncated[b] = (not term) and states[b, ST_T] >= cfg[CF_TIME_LIMIT]
-    observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
-                scratch)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated):
+    """Step cars b0…b1−1: pedal, sub-steps, reward, stall, episode flags, observe.
+
+    Stage by stage over the cars, and sub-step by sub-step: one car's sub-steps form one
+    long dependency chain (divisions in the envelope), so the CPU overlaps the independent
+    chains of neighbouring cars only when their code follows closely. Each car still
+    computes exactly what ``advance_car`` computes.
+    """
+    h = cfg[CF_DT] / int(cfg[CF_NSUB])
+    for b in range(b0, b1):
+        _begin_step(outs, b)
+    for _k in range(int(cfg[CF_NSUB])):
+        for b in range(b0, b1):
+            if _moving(outs, b):
+                work[b, 0] = _accel(states, b, _pedal(cfg, actions[b]), states[b, ST_V], piece_kappa, p)
+        for b in range(b0, b1):
+            if _moving(outs, b):
+                work[b, 1] = _midpoint_accel(states, b, _pedal(cfg, actions[b]), h, work[b, 0], piece_kappa, p)
+        for b in range(b0, b1):
+            if _moving(outs, b):
+                _move(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_kappa, piece_cap, outs)
+    for b in range(b0, b1):
+        _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated)
+    for b in range(b0, b1):
+        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs)
+
+
+# The step kernels run without Numba's reference counting (NRT): every array argument of
+# the inlined per-car functions is an alias that NRT would incref and decref per car
+# (atomic calls that cost ~3x the physics), and unboxing 18 arrays is cheaper without it.
+# They allocate nothing (the work rows come from the caller). NumPy's error model
+# (no zero-division checks) is the one the parallel loop body always uses, so the serial
+# and parallel kernels share one semantics.
+_KERNEL = dict(cache=True, error_model="numpy", _nrt=False)
+
+
+@njit(**_KERNEL)
 def first_nan(actions):
     """Index of the first NaN action, or −1."""
     for b in range(actions.shape[0]):
@@ -337,13 +408,13 @@ def first_nan(actions):
     return -1
 
 
-@njit(cache=True)
+@njit(**_KERNEL)
 def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs, terminated, truncated, scratch):
+              piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work):
     """Advance every car one step; fill outputs, rewards [s], episode flags and observations.
 
     ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
-    ``scratch`` is a work array of shape (cars, preview points).
+    ``work`` is a scratch array of shape (cars, N_WORK).
     Returns −1, or the index of the first NaN action, in which case nothing moved.
     Reward per step (seconds): ΔT_qss − Δt − w_over · excess − crash_penalty · crashed,
     where ΔT_qss is the QSS time for the distance covered (or that distance × T_qss / L).
@@ -351,32 +422,50 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, q
     bad = first_nan(actions)
     if bad >= 0:
         return bad
-    for b in range(states.shape[0]):
-        _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                  piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
-    return -1
-
-
-@njit(cache=True, parallel=True)
-def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated, scratch):
-    """``step_cars`` with the cars spread over the CPU cores (call ``first_nan`` first)."""
-    for b in prange(states.shape[0]):
-        _step_one(b, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                  piece_grid, preview_m, outs, rewards, obs, scratch, terminated, truncated)
+    _step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s,
+                qss_t, qss_v, piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated)
     return -1
 
 
 PARALLEL_MIN_CARS = 256  # below this the thread start-up costs more than it saves
+PARALLEL_BLOCK = 64  # cars per block of the parallel kernel
 
 
-@njit(cache=True)
+@njit(parallel=True, **_KERNEL)
+def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work):
+    """``step_cars`` with the cars spread over the CPU cores, in blocks of ``PARALLEL_BLOCK`` cars."""
+    bad = first_nan(actions)
+    if bad >= 0:
+        return bad
+    n = states.shape[0]
+    for blk in prange((n + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
+        b0 = blk * PARALLEL_BLOCK
+        _step_range(b0, min(b0 + PARALLEL_BLOCK, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
+                    p, qss_s, qss_t, qss_v, piece_grid, preview_m, outs, rewards, obs, work, terminated,
+                    truncated)
+    return -1
+
+
+@njit(**_KERNEL)
+def info_columns(states, terminated, truncated, cols):
+    """Copy every car's position, speed and clock into the rows of ``cols`` (3, cars);
+    return how many cars' episodes ended (terminated or truncated)."""
+    ended = 0
+    for b in range(states.shape[0]):
+        cols[0, b] = states[b, ST_POS]
+        cols[1, b] = states[b, ST_V]
+        cols[2, b] = states[b, ST_T]
+        if terminated[b] or truncated[b]:
+            ended += 1
+    return ended
+
+
+@njit(**_KERNEL)
 def observe_cars(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs):
     """Observations of every car (after a reset)."""
-    scratch = np.empty((states.shape[0], preview_m.shape[0]))
     for b in range(states.shape[0]):
-        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs,
-                    scratch)
+        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs)
 
 
 @njit(cache=True)

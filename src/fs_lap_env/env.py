@@ -105,7 +105,7 @@ class LapEngine:
         self.qss_v = np.ascontiguousarray(self.qss.v_m_s)
         self.brake_env_v = np.ascontiguousarray(self.qss.v_brake_envelope_m_s)
         self.piece_grid = _piece_grid(self.qss)
-        self._scratch_buf: np.ndarray | None = None
+        self._work_buf: np.ndarray | None = None
         self.action_gain = float(config.action_gain)
         self.v_scale = float(self.vehicle.top_speed())
         cfg = np.zeros(dyn.N_CFG)
@@ -193,23 +193,19 @@ class LapEngine:
 
     def step(self, states, actions, outs, rewards, obs, terminated, truncated) -> None:
         """Step every car with raw ``actions`` (n,), pedal = clip(gain × action); NaN refused."""
-        if states.shape[0] >= dyn.PARALLEL_MIN_CARS:
-            kernel = dyn.step_cars_parallel
-            bad = dyn.first_nan(actions)
-        else:
-            kernel, bad = dyn.step_cars, -1  # checks inside
-        if bad < 0:
-            bad = kernel(states, actions, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
-                         self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs,
-                         rewards, obs, terminated, truncated, self._scratch(states.shape[0]))
+        kernel = dyn.step_cars_parallel if states.shape[0] >= dyn.PARALLEL_MIN_CARS else dyn.step_cars
+        bad = kernel(states, actions, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
+                     self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs,
+                     rewards, obs, terminated, truncated, self._work(states.shape[0]))
         if bad >= 0:
             raise InputError(f"FSLap action: pedal of car {bad} is NaN (allowed: a number in [−1, 1]; "
                              "±inf and out-of-range values are clipped)")
 
-    def _scratch(self, n: int) -> np.ndarray:
-        buf = self._scratch_buf
+    def _work(self, n: int) -> np.ndarray:
+        """The step kernel's scratch rows for n cars (it allocates nothing)."""
+        buf = self._work_buf
         if buf is None or buf.shape[0] != n:
-            buf = self._scratch_buf = np.empty((n, len(self.preview_m)))
+            buf = self._work_buf = np.empty((n, dyn.N_WORK))
         return buf
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4) -> np.ndarray:

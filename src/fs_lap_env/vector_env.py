@@ -51,16 +51,29 @@ class _Batch:
         for i in idx:
             self.states[i] = e.start_state(self.rngs[i], options)
         self.outs[idx] = 0.0
+        if len(idx) == self.n:  # everyone: observe in place
+            e.observe(self.states, self.obs)
+            return
         sub = self.states[idx]
         obs = np.zeros((len(idx), e.obs_dim), dtype=np.float32)
         e.observe(sub, obs)
         self.obs[idx] = obs
 
-    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Step all cars; (terminated, truncated) arrays (the batch's own buffers)."""
-        self.engine.step(self.states, as_actions(actions, self.n), self.outs, self.rewards, self.obs,
-                         self.terminated, self.truncated)
-        return self.terminated, self.truncated
+    def step(self, actions: Any, fresh: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Step all cars; (terminated, truncated) arrays (the batch's own buffers).
+
+        ``fresh``: the kernel writes obs, rewards and flags into new arrays, which then become
+        the batch's buffers, so a caller can hand them out without copying them.
+        """
+        if fresh:
+            obs, rewards = np.empty_like(self.obs), np.empty_like(self.rewards)
+            terminated, truncated = np.empty_like(self.terminated), np.empty_like(self.truncated)
+        else:
+            obs, rewards, terminated, truncated = self.obs, self.rewards, self.terminated, self.truncated
+        self.engine.step(self.states, as_actions(actions, self.n), self.outs, rewards, obs,
+                         terminated, truncated)  # raises on NaN before anything moved
+        self.obs, self.rewards, self.terminated, self.truncated = obs, rewards, terminated, truncated
+        return terminated, truncated
 
     def lap_info(self, i: int) -> dict[str, Any]:
         e, st, out = self.engine, self.states[i], self.outs[i]
@@ -107,33 +120,35 @@ class FSLapVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.render_mode = None
-        self._prev_done = np.zeros(num_envs, dtype=bool)
+        self._prev_done: np.ndarray | None = None  # cars to reset at the next step (None: none)
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
         super().reset(seed=seed if isinstance(seed, (int, type(None))) else None)
         self._batch.seed(seed)
         self._batch.reset_cars(np.arange(self.num_envs), options)
-        self._prev_done[:] = False
+        self._prev_done = None
         b = self._batch
         info = {"s_m": b.states[:, dyn.ST_POS].copy(), "v_m_s": b.states[:, dyn.ST_V].copy()}
         return b.obs.copy(), info
 
     def step(self, actions):
+        # The arrays returned are fresh ones the kernel wrote (no copies); the batch keeps
+        # them only as its latest outputs and never writes to them again.
         b = self._batch
-        term, trunc = b.step(actions)
-        terminated, truncated = term.copy(), trunc.copy()
-        rewards = b.rewards.copy()
+        terminated, truncated = b.step(actions, fresh=True)
+        obs, rewards = b.obs, b.rewards
+        cols = np.empty((3, self.num_envs))
+        n_ended = dyn.info_columns(b.states, terminated, truncated, cols)
         info: dict[str, Any] = {}
-        ended = terminated | truncated
-        if ended.any():
+        if n_ended:
+            ended = terminated | truncated
             laps = [b.lap_info(i) for i in np.flatnonzero(ended)]
             info["lap"] = {k: _fill(self.num_envs, ended, [lap[k] for lap in laps]) for k in laps[0]}
-            info["_lap"] = ended.copy()
-        info["s_m"] = b.states[:, dyn.ST_POS].copy()
-        info["v_m_s"] = b.states[:, dyn.ST_V].copy()
-        info["lap_time_s"] = b.states[:, dyn.ST_T].copy()
-        if self._prev_done.any():
-            idx = np.flatnonzero(self._prev_done)
+            info["_lap"] = ended
+        info["s_m"], info["v_m_s"], info["lap_time_s"] = cols
+        prev_done = self._prev_done
+        if prev_done is not None:
+            idx = np.flatnonzero(prev_done)
             b.reset_cars(idx)
             rewards[idx] = 0.0
             terminated[idx] = False
@@ -143,8 +158,11 @@ class FSLapVectorEnv(VectorEnv):
             info["lap_time_s"][idx] = 0.0
             if "_lap" in info:
                 info["_lap"][idx] = False
-        self._prev_done = terminated | truncated
-        return b.obs.copy(), rewards, terminated, truncated, info
+            done = terminated | truncated
+            self._prev_done = done if done.any() else None
+        else:
+            self._prev_done = (terminated | truncated) if n_ended else None
+        return obs, rewards, terminated, truncated, info
 
     def reference_actions(self) -> np.ndarray:
         """QSS-following pedals for every car, shape (num_envs, 1)."""
