@@ -660,7 +660,9 @@ def test_reference_agent_drives_the_acceleration_run():
     assert standing.reference_action()[0] == 1.0
     steps, info = run_episode(standing, ref_policy, seed=0)
     assert info["is_success"]
-    assert standing.qss.lap_time_s <= info["lap"]["lap_time_s"] <= standing.qss.lap_time_s * 1.01
+    # ≥ the QSS up to the QSS grid's own error on this run (see the test above: ~1e-6 relative)
+    q = standing.qss.lap_time_s
+    assert q * (1 - 1e-5) <= info["lap"]["lap_time_s"] <= q * 1.01
 
 
 def test_lap_from_an_offset_start():
@@ -907,11 +909,12 @@ def test_random_tracks_and_actions_invariants(rows, pedals, mode, vehicle, overs
     event(f"{mode}: " + ("finished" if lap["finished"] else "crashed" if lap["crashed"] else "truncated"))
     if lap["finished"]:
         assert lap["distance_m"] == pytest.approx(track.length_m, abs=1e-6)
-        assert ret == pytest.approx(q - lap["lap_time_s"] - 2.0 * excess_sum, abs=1e-6)
-        if overspeed == "terminate" or lap["overspeed_steps"] == 0:
-            # penalty-mode laps that overspeed are left out here: they beat the QSS lap (the bug
-            # shown by test_no_agent_beats_the_qss_lap[*-penalty])
-            assert lap["lap_time_s"] >= q * (1 - QSS_ERROR_BOUND_REL)
+        # A lap can finish and leave the track at once: crossing the line too fast to brake
+        # for the corner after it is an overspeed (and, beyond the tolerance, a crash).
+        crash = 20.0 if lap["crashed"] else 0.0
+        assert ret == pytest.approx(q - lap["lap_time_s"] - 2.0 * excess_sum - crash, abs=1e-6)
+        # Every finished lap, in both overspeed modes, respects the QSS bound.
+        assert lap["lap_time_s"] >= q * (1 - QSS_ERROR_BOUND_REL)
     if mode == "ref-scaled":
         assert lap["finished"] and lap["overspeed_steps"] == 0
         assert lap["lap_time_s"] >= q

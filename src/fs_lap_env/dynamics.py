@@ -12,8 +12,10 @@ kinematics; the car stops at v = 0 rather than reversing.
 The overspeed check covers the whole distance of every sub-step: on each piece
 the sub-step overlaps, the speed is monotone, so its maximum is at one end of
 the overlap, and that is compared with the piece's cap. Beyond the cap the
-tyres slide: the speed at the sub-step's end is scrubbed back to the cap and
-the excess is reported (and, beyond the tolerance, the car has left the track).
+tyres slide: the speed at the sub-step's end drops as far below the cap as it
+went above it (so overspeed never buys time: the QSS bound holds for every
+action sequence), and the excess is reported (beyond the tolerance, the car has
+left the track).
 The finish line is found inside its sub-step, so lap times are not rounded to dt.
 """
 
@@ -37,7 +39,8 @@ ST_START = 6  # start position [m]
 ST_FINISH = 7  # distance to travel to the finish [m]
 ST_OVER_STEPS = 8  # steps of this episode with overspeed
 ST_MAX_EXCESS = 9  # largest overspeed of this episode [m/s]
-N_STATE = 10
+ST_FINISH_LIMIT = 10  # fastest speed at the finish from which the lap could go on [m/s]
+N_STATE = 11
 
 # Per-step outputs.
 OUT_EXCESS = 0  # largest speed above the cap over the step's path [m/s]
@@ -74,6 +77,7 @@ N_CFG = 17
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)
+SLIDE_LOSS = 3.0  # a slide ends SLIDE_LOSS × the excess below the cap (see advance_car)
 MARGIN_GAIN = 10.0  # margin to the cap observed as 10 × (v_lim − v) / v_lim, clipped to ±1
 N_BASE_OBS = 5  # v, cap here, margin, braking need, gear
 
@@ -105,8 +109,11 @@ def _interp_grid(x, grid_s, grid_v):
         i = 0
     if i >= grid_s.shape[0] - 1:
         i = grid_s.shape[0] - 2
+    lo, hi = grid_v[i], grid_v[i + 1]
+    if math.isinf(lo) or math.isinf(hi):  # no limit here (inf − inf would give NaN)
+        return math.inf
     f = (x - grid_s[i]) / (grid_s[i + 1] - grid_s[i])
-    return grid_v[i] + f * (grid_v[i + 1] - grid_v[i])
+    return lo + f * (hi - lo)
 
 
 @njit(cache=True, inline="always")
@@ -166,7 +173,8 @@ def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
         states[b, ST_V] = 0.0
         outs[b, OUT_DT] += h
         return
-    hh = h
+    hh = h  # time in motion (the clock still runs the whole sub-step if the car stops)
+    t_used = h
     v1 = v + a * hh
     if v1 < 0.0:
         hh = v / (-a)
@@ -181,9 +189,20 @@ def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
             disc = v * v + 2.0 * a * rem
             tau = (-v + math.sqrt(max(disc, 0.0))) / a
         hh = min(max(tau, 0.0), hh)
+        t_used = hh
         v1 = max(v + a * hh, 0.0)
         ds = rem
         outs[b, OUT_FINISHED] = 1.0
+        # A flying lap ends where the next one begins: crossing the line faster than the
+        # braking envelope there (skipping the braking for the corner after the line) is an
+        # overspeed like any other.
+        lim_f = states[b, ST_FINISH_LIMIT]
+        if v1 > lim_f + 1e-9:
+            e = v1 - lim_f
+            if e > outs[b, OUT_EXCESS]:
+                outs[b, OUT_EXCESS] = e
+            if e / lim_f > outs[b, OUT_EXCESS_REL]:
+                outs[b, OUT_EXCESS_REL] = e / lim_f
     # Overspeed over the path [pos, pos + ds]: w(x) = v² + 2 a x is monotone in x.
     excess = outs[b, OUT_EXCESS]
     excess_rel = outs[b, OUT_EXCESS_REL]
@@ -222,7 +241,7 @@ def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
     pos += ds
     states[b, ST_TRAV] += ds
     outs[b, OUT_DS] += ds
-    outs[b, OUT_DT] += hh
+    outs[b, OUT_DT] += t_used
     v = v1
     if closed:
         if pos >= length:
@@ -234,7 +253,10 @@ def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
     while i < npieces - 1 and pos >= piece_s[i + 1]:
         i += 1
     if v > piece_cap[i]:
-        v = piece_cap[i]  # tyres slide: the excess is scrubbed
+        # The tyres slide: the speed ends SLIDE_LOSS × the excess below the cap, so an
+        # overspeed always costs time (a scrub back to the cap would be a free brake; with
+        # a loss of 1 × the excess, late braking into a slide still paid on the consistent car).
+        v = max(piece_cap[i] - SLIDE_LOSS * (v - piece_cap[i]), 0.0)
     states[b, ST_POS] = pos
     states[b, ST_V] = v
     states[b, ST_PIECE] = i

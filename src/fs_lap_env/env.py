@@ -185,6 +185,8 @@ class LapEngine:
         st[dyn.ST_PIECE] = self.track.piece_index(s0)
         st[dyn.ST_QT] = float(self.qss.time_at(s0))
         st[dyn.ST_FINISH] = self.config.laps * L if self.track.closed else L - s0
+        flying = self.track.closed and self.start == "flying"
+        st[dyn.ST_FINISH_LIMIT] = float(np.interp(s0, self.qss_s, self.brake_env_v)) if flying else math.inf
         return st
 
     def observe(self, states: np.ndarray, obs: np.ndarray) -> None:
@@ -315,10 +317,12 @@ class FSLapEnv(gym.Env):
     ## Episode End
 
     Termination: the car completes ``laps`` laps (the finish is found inside its sub-step,
-    so lap times are not rounded to dt), or (``overspeed="terminate"``) its speed passes
+    so lap times are not rounded to dt; on a flying lap, crossing the line faster than the
+    braking envelope there — not braking for the corner after the line — counts as overspeed), or (``overspeed="terminate"``) its speed passes
     the cap by more than ``overspeed_tolerance`` anywhere on a step's path: it leaves the
     track. Below the tolerance (or always, with ``overspeed="penalty"``) the tyres slide:
-    the excess is penalised and scrubbed back to the cap, so it never buys time.
+    the excess is penalised and the speed drops as far below the cap as it went above it,
+    so overspeed never buys time (no lap beats the QSS beyond the time-step error).
     With ``stall_fraction`` > 0 a car slower than that fraction of the QSS speed has stalled,
     which ends the episode with the crash penalty: a training aid that removes the refuge of
     stopping before a corner (off by default).
@@ -455,6 +459,7 @@ class FSLapEnv(gym.Env):
             info["lap"] = {
                 "finished": finished,
                 "crashed": crashed,
+                "is_success": finished and not crashed,
                 "stalled": out[dyn.OUT_STALLED] > 0.5,
                 "lap_time_s": st[dyn.ST_T] if finished else math.nan,
                 "qss_lap_time_s": qss_total,
@@ -516,7 +521,10 @@ class FSLapDiscreteEnv(FSLapEnv):
         self.action_space = spaces.Discrete(len(lv))
 
     def step(self, action):
-        k = int(np.asarray(action).reshape(-1)[0])
+        raw = np.asarray(action).reshape(-1)
+        if raw.shape != (1,) or not np.isfinite(raw[0]) or raw[0] != np.floor(raw[0]):
+            raise InputError(f"FSLapDiscrete action: {action!r} is not one integer in 0…{len(self.levels) - 1}")
+        k = int(raw[0])
         if not 0 <= k < len(self.levels):
             raise InputError(f"FSLapDiscrete action: {k} is outside 0…{len(self.levels) - 1}")
         return super().step(self.levels[k] / self.engine.action_gain)

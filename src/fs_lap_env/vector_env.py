@@ -83,6 +83,7 @@ class _Batch:
         return {
             "finished": finished,
             "crashed": crashed,
+            "is_success": finished and not crashed,
             "stalled": bool(out[dyn.OUT_STALLED] > 0.5),
             "lap_time_s": float(st[dyn.ST_T]) if finished else math.nan,
             "qss_lap_time_s": qss_total,
@@ -128,7 +129,8 @@ class FSLapVectorEnv(VectorEnv):
         self._batch.reset_cars(np.arange(self.num_envs), options)
         self._prev_done = None
         b = self._batch
-        info = {"s_m": b.states[:, dyn.ST_POS].copy(), "v_m_s": b.states[:, dyn.ST_V].copy()}
+        info = {"s_m": b.states[:, dyn.ST_POS].copy(), "v_m_s": b.states[:, dyn.ST_V].copy(),
+                "lap_time_s": np.zeros(self.num_envs)}
         return b.obs.copy(), info
 
     def step(self, actions):
@@ -211,7 +213,12 @@ class FSLapSB3VecEnv(_SB3VecEnv):
     def reset(self):
         self._batch.seed(self._seed)
         self._seed = None
-        self._batch.reset_cars(np.arange(self.num_envs))
+        options = getattr(self, "_options", None) or [{}] * self.num_envs
+        if any(options):  # per-car start options from VecEnv.set_options
+            for i, opt in enumerate(options):
+                self._batch.reset_cars(np.array([i]), opt or None)
+        else:
+            self._batch.reset_cars(np.arange(self.num_envs))
         self._reset_infos = [{} for _ in range(self.num_envs)]
         return self._batch.obs.copy()
 
@@ -234,6 +241,7 @@ class FSLapSB3VecEnv(_SB3VecEnv):
         return b.obs.copy(), rewards, dones, infos
 
     def seed(self, seed: int | None = None):
+        """Seed for the next reset: car i gets seed + i."""
         self._seed = seed
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
@@ -244,10 +252,15 @@ class FSLapSB3VecEnv(_SB3VecEnv):
         return [getattr(self, attr_name) for _ in self._indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Attributes are shared by all cars: setting one for a subset is refused."""
+        if indices is not None and len(list(self._indices(indices))) != self.num_envs:
+            raise InputError("FSLapSB3VecEnv: attributes are shared by all cars; set them for all")
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return [getattr(self, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        """The cars share one batched object: the method runs once, its result is given per car."""
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
         return [False for _ in self._indices(indices)]
