@@ -77,7 +77,7 @@ N_CFG = 17
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)
-SLIDE_LOSS = 3.0  # a slide ends SLIDE_LOSS × the excess below the cap (see advance_car)
+SLIDE_LOSS = 2.0  # a slide ends SLIDE_LOSS × the excess below the cap (see advance_car)
 MARGIN_GAIN = 10.0  # margin to the cap observed as 10 × (v_lim − v) / v_lim, clipped to ±1
 N_BASE_OBS = 5  # v, cap here, margin, braking need, gear
 
