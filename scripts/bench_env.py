@@ -5,8 +5,9 @@
    CartPoleVectorEnv with 1024 envs (vector_entry_point);
 3. one ``rgb_array`` frame (ms).
 
-Each figure is the median of ``--repeats`` alternating rounds (this machine is shared
-and noisy); ratios compare figures from the same round.
+Each figure is the median of ``--repeats`` rounds (this machine is shared and noisy);
+within a round the two envs run back to back, in turns first, and the ratio is the
+median of the per-round ratios (their range is shown too).
 
     python scripts/bench_env.py [--quick]
 """
@@ -46,7 +47,7 @@ def steps_per_s_vector(env, actions, n: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short run")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--num-envs", type=int, default=1024)
     args = ap.parse_args()
     n_single = 5_000 if args.quick else 30_000
@@ -64,21 +65,27 @@ def main() -> None:
     steps_per_s_single(ours, lambda i: pedal, 200)  # compile and warm up
     steps_per_s_vector(fv, lap_actions, 3)
 
+    def pair(first_ours, run_ours, run_base):
+        if first_ours:
+            a = run_ours()
+            return a, run_base()
+        b = run_base()
+        return run_ours(), b
+
     single, vector = [], []
-    for _ in range(repeats):
-        a = steps_per_s_single(ours, lambda i: pedal, n_single)
-        b = steps_per_s_single(cart, lambda i: i & 1, n_single)
-        single.append((a, b))
-        c = steps_per_s_vector(fv, lap_actions, n_vec)
-        d = steps_per_s_vector(cv, cart_actions, n_vec)
-        vector.append((c, d))
+    for r in range(repeats):
+        single.append(pair(r % 2 == 0, lambda: steps_per_s_single(ours, lambda i: pedal, n_single),
+                           lambda: steps_per_s_single(cart, lambda i: i & 1, n_single)))
+        vector.append(pair(r % 2 == 0, lambda: steps_per_s_vector(fv, lap_actions, n_vec),
+                           lambda: steps_per_s_vector(cv, cart_actions, n_vec)))
 
     def report(name, pairs):
         ours_, base = np.median([p[0] for p in pairs]), np.median([p[1] for p in pairs])
-        ratio = np.median([p[0] / p[1] for p in pairs])
-        print(f"{name:<38} {ours_:>14,.0f} {base:>14,.0f} {ratio:>8.2f}")
+        ratios = [p[0] / p[1] for p in pairs]
+        spread = f"{min(ratios):.2f}-{max(ratios):.2f}"
+        print(f"{name:<38} {ours_:>14,.0f} {base:>14,.0f} {np.median(ratios):>8.2f} {spread:>12}")
 
-    print(f"{'':<38} {'FSLap steps/s':>14} {'CartPole':>14} {'ratio':>8}")
+    print(f"{'':<38} {'FSLap steps/s':>14} {'CartPole':>14} {'ratio':>8} {'range':>12}")
     report("single env, unwrapped", single)
     report(f"batched, {args.num_envs} envs (vector_entry_point)", vector)
 

@@ -12,9 +12,9 @@ kinematics; the car stops at v = 0 rather than reversing.
 The overspeed check covers the whole distance of every sub-step: on each piece
 the sub-step overlaps, the speed is monotone, so its maximum is at one end of
 the overlap, and that is compared with the piece's cap. Beyond the cap the
-tyres slide: the speed at the sub-step's end drops as far below the cap as it
-went above it (so overspeed never buys time: the QSS bound holds for every
-action sequence), and the excess is reported (beyond the tolerance, the car has
+tyres slide: the speed at the sub-step's end drops twice as far below the cap
+as it went above it (so overspeed never buys time: the QSS bound holds for every
+action sequence tested), and the excess is reported (beyond the tolerance, the car has
 left the track).
 The finish line is found inside its sub-step, so lap times are not rounded to dt.
 """
@@ -73,11 +73,12 @@ CF_PRIV = 13  # 1.0: observe the QSS speed (privileged)
 CF_STALL = 14  # stall fraction: v below this × the QSS speed ends the episode (0: off)
 CF_GAIN = 15  # pedal = clip(gain × action, −1, 1)
 CF_TIME_LIMIT = 16  # episode clock limit [s] (truncation)
-N_CFG = 17
+CF_SLIDE = 17  # slide loss: a slide ends this × the excess below the cap
+N_CFG = 18
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)
-SLIDE_LOSS = 2.0  # a slide ends SLIDE_LOSS × the excess below the cap (see advance_car)
+SLIDE_LOSS = 2.0  # default: a slide ends 2 × the excess below the cap (see _move)
 MARGIN_GAIN = 10.0  # margin to the cap observed as 10 × (v_lim − v) / v_lim, clipped to ±1
 N_BASE_OBS = 5  # v, cap here, margin, braking need, gear
 
@@ -253,10 +254,11 @@ def _move(states, b, h, a0, a, cfg, piece_s, piece_kappa, piece_cap, outs):
     while i < npieces - 1 and pos >= piece_s[i + 1]:
         i += 1
     if v > piece_cap[i]:
-        # The tyres slide: the speed ends SLIDE_LOSS × the excess below the cap, so an
+        # The tyres slide: the speed ends cfg[CF_SLIDE] (default 2) × the excess below the cap, so an
         # overspeed always costs time (a scrub back to the cap would be a free brake; with
-        # a loss of 1 × the excess, late braking into a slide still paid on the consistent car).
-        v = max(piece_cap[i] - SLIDE_LOSS * (v - piece_cap[i]), 0.0)
+        # a loss of 1 × the excess, late braking into a slide still paid on the consistent car;
+        # 3 × made holding a cap too costly to learn there).
+        v = max(piece_cap[i] - cfg[CF_SLIDE] * (v - piece_cap[i]), 0.0)
     states[b, ST_POS] = pos
     states[b, ST_V] = v
     states[b, ST_PIECE] = i
@@ -388,10 +390,11 @@ def _step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p
                 piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated):
     """Step cars b0…b1−1: pedal, sub-steps, reward, stall, episode flags, observe.
 
-    Stage by stage over the cars, and sub-step by sub-step: one car's sub-steps form one
-    long dependency chain (divisions in the envelope), so the CPU overlaps the independent
-    chains of neighbouring cars only when their code follows closely. Each car still
-    computes exactly what ``advance_car`` computes.
+    Stage by stage over the cars, and each sub-step in three passes (a(v), the midpoint
+    acceleration, the move; ``work`` carries the accelerations between them): one car's
+    sub-steps form one long dependency chain (divisions in the envelope), and the CPU
+    overlaps the independent chains of neighbouring cars only when their code follows
+    closely. Each car still computes exactly what ``advance_car`` computes.
     """
     h = cfg[CF_DT] / int(cfg[CF_NSUB])
     for b in range(b0, b1):

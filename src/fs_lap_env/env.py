@@ -45,6 +45,7 @@ class LapConfig:
     time_limit_factor: float = 3.0
     stall_fraction: float = 0.0
     action_gain: float = 1.0
+    slide_loss: float = dyn.SLIDE_LOSS
     qss_resolution_m: float = 0.05
 
     def validated(self) -> "LapConfig":
@@ -74,6 +75,8 @@ class LapConfig:
         lo, hi = self.random_start_speed
         if not (0 <= lo <= hi <= 1.5):
             raise bad("random_start_speed", "0 ≤ low ≤ high ≤ 1.5 (× QSS speed)", self.random_start_speed)
+        if not (0.0 <= self.slide_loss <= 10.0):
+            raise bad("slide_loss", "0 ≤ loss ≤ 10 (× the excess)", self.slide_loss)
         if not (1.0 <= self.action_gain <= 10.0):
             raise bad("action_gain", "1 ≤ gain ≤ 10", self.action_gain)
         if not (0 <= self.stall_fraction < 1):
@@ -125,6 +128,7 @@ class LapEngine:
         cfg[dyn.CF_PRIV] = float(config.privileged_qss)
         cfg[dyn.CF_STALL] = config.stall_fraction
         cfg[dyn.CF_GAIN] = config.action_gain
+        cfg[dyn.CF_SLIDE] = config.slide_loss
         cfg.flags.writeable = False
         self.cfg = cfg
         if not tr.closed and config.laps != 1:
@@ -321,8 +325,8 @@ class FSLapEnv(gym.Env):
     braking envelope there — not braking for the corner after the line — counts as overspeed), or (``overspeed="terminate"``) its speed passes
     the cap by more than ``overspeed_tolerance`` anywhere on a step's path: it leaves the
     track. Below the tolerance (or always, with ``overspeed="penalty"``) the tyres slide:
-    the excess is penalised and the speed drops as far below the cap as it went above it,
-    so overspeed never buys time (no lap beats the QSS beyond the time-step error).
+    the excess is penalised and the speed drops twice as far below the cap as it went above
+    it, so overspeed never buys time (no lap beats the QSS beyond the time-step error).
     With ``stall_fraction`` > 0 a car slower than that fraction of the QSS speed has stalled,
     which ends the episode with the crash penalty: a training aid that removes the refuge of
     stopping before a corner (off by default).
@@ -362,6 +366,7 @@ class FSLapEnv(gym.Env):
     | random_start_speed | (0.5, 1.0) | start speed range × QSS speed |
     | time_limit_factor | 3.0 | truncation at this × QSS lap time |
     | action_gain | 1.0 | pedal = clip(gain × action, −1, 1); > 1 makes full throttle and braking easier to reach |
+    | slide_loss | 2.0 | after an overspeed the speed ends this × the excess below the cap (0: scrub to the cap, a training aid that can beat the QSS) |
     | stall_fraction | 0.0 | end the episode (as leaving the track) when v < this × QSS speed; 0: off |
     | render_mode | None | "rgb_array" or "human" |
 
