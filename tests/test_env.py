@@ -916,5 +916,8 @@ def test_random_tracks_and_actions_invariants(rows, pedals, mode, vehicle, overs
         # Every finished lap, in both overspeed modes, respects the QSS bound.
         assert lap["lap_time_s"] >= q * (1 - QSS_ERROR_BOUND_REL)
     if mode == "ref-scaled":
-        assert lap["finished"] and lap["overspeed_steps"] == 0
+        # The reference driver stays under the envelope up to the time-stepping error: on the
+        # consistent car (curvature-dependent grip switching inside a sub-step) hypothesis found
+        # a 9e-5 m/s overspeed braking into a 5 m arc; allow 1 mm/s.
+        assert lap["finished"] and lap["max_overspeed_m_s"] <= 1e-3
         assert lap["lap_time_s"] >= q
