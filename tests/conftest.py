@@ -127,3 +127,13 @@ def circle_xy(radius_m: float, n: int) -> np.ndarray:
 def assert_one_line(message: str) -> None:
     """An InputError message is exactly one line (also for line breaks that came from the data)."""
     assert message and len(message.splitlines()) == 1, repr(message)
+
+import os as _os
+
+from hypothesis import settings as _hsettings
+
+# CI runs the same hypothesis examples every time (derandomised), so a green run stays green;
+# local runs keep exploring new examples.
+_hsettings.register_profile("ci", derandomize=True, print_blob=True)
+if _os.environ.get("CI"):
+    _hsettings.load_profile("ci")
