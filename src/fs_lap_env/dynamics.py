@@ -354,9 +354,13 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
 
 
 @njit(cache=True, inline="always")
-def _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated):
-    """After car ``b``'s sub-steps: clock, reward, stall, episode stats and flags."""
+def _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated, info_cols):
+    """After car ``b``'s sub-steps: clock, reward, stall, episode stats and flags; position,
+    speed and clock into column ``b`` of ``info_cols``."""
     states[b, ST_T] += outs[b, OUT_DT]
+    info_cols[0, b] = states[b, ST_POS]
+    info_cols[1, b] = states[b, ST_V]
+    info_cols[2, b] = states[b, ST_T]
     length = cfg[CF_LENGTH]
     lap = cfg[CF_QSS_LAP]
     if cfg[CF_PROGRESS_QSS] > 0.5:
@@ -387,7 +391,7 @@ def _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminate
 
 @njit(cache=True, inline="always")
 def _step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated):
+                piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated, info_cols):
     """Step cars b0…b1−1: pedal, sub-steps, reward, stall, episode flags, observe.
 
     Stage by stage over the cars, and each sub-step in three passes (a(v), the midpoint
@@ -405,14 +409,25 @@ def _step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p
                 work[b, 0] = _accel(states, b, _pedal(cfg, actions[b]), states[b, ST_V], piece_kappa, p)
         for b in range(b0, b1):
             if _moving(outs, b):
-                work[b, 1] = _midpoint_accel(states, b, _pedal(cfg, actions[b]), h, work[b, 0], piece_kappa, p)
+                work[b, 1] = _midpoint_accel(states, b, _pedal(cfg, actions[b]), h, work[b, 0],
+                                             piece_kappa, p)
         for b in range(b0, b1):
             if _moving(outs, b):
                 _move(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_kappa, piece_cap, outs)
     for b in range(b0, b1):
-        _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated)
+        _end_step(b, states, cfg, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated, info_cols)
     for b in range(b0, b1):
         observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs)
+
+
+@njit(cache=True, inline="always")
+def _count_ended(terminated, truncated):
+    """How many cars' episodes ended (terminated or truncated)."""
+    ended = 0
+    for b in range(terminated.shape[0]):
+        if terminated[b] or truncated[b]:
+            ended += 1
+    return ended
 
 
 # The step kernels run without Numba's reference counting (NRT): every array argument of
@@ -435,55 +450,47 @@ def first_nan(actions):
 
 @njit(**_KERNEL)
 def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work):
+              piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work, info_cols):
     """Advance every car one step; fill outputs, rewards [s], episode flags and observations.
 
     ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
-    ``work`` is a scratch array of shape (cars, N_WORK).
-    Returns −1, or the index of the first NaN action, in which case nothing moved.
+    ``work`` is a scratch array of shape (cars, N_WORK); ``info_cols`` (3, cars) receives every
+    car's position, speed and clock (written by the thread that stepped the car, so a caller
+    need not read the states rows that another core wrote).
+    Returns the number of cars whose episode ended (terminated or truncated), or −1 − i when
+    action i is the first NaN one, in which case nothing moved.
     Reward per step (seconds): ΔT_qss − Δt − w_over · excess − crash_penalty · crashed,
     where ΔT_qss is the QSS time for the distance covered (or that distance × T_qss / L).
     """
     bad = first_nan(actions)
     if bad >= 0:
-        return bad
+        return -1 - bad
     _step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s,
-                qss_t, qss_v, piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated)
-    return -1
+                qss_t, qss_v, piece_grid, preview_m, outs, rewards, obs, work, terminated, truncated,
+                info_cols)
+    return _count_ended(terminated, truncated)
 
 
-PARALLEL_MIN_CARS = 256  # below this the thread start-up costs more than it saves
+# Below this the threads' start-up (~15 µs with passive OpenMP waiting) costs more than they
+# save (measured on 2 cores: the cross-over is at 400-500 cars; more cores move it down).
+PARALLEL_MIN_CARS = 512
 PARALLEL_BLOCK = 64  # cars per block of the parallel kernel
 
 
 @njit(parallel=True, **_KERNEL)
 def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
-                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work):
+                       piece_grid, preview_m, outs, rewards, obs, terminated, truncated, work, info_cols):
     """``step_cars`` with the cars spread over the CPU cores, in blocks of ``PARALLEL_BLOCK`` cars."""
     bad = first_nan(actions)
     if bad >= 0:
-        return bad
+        return -1 - bad
     n = states.shape[0]
     for blk in prange((n + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         b0 = blk * PARALLEL_BLOCK
         _step_range(b0, min(b0 + PARALLEL_BLOCK, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
                     p, qss_s, qss_t, qss_v, piece_grid, preview_m, outs, rewards, obs, work, terminated,
-                    truncated)
-    return -1
-
-
-@njit(**_KERNEL)
-def info_columns(states, terminated, truncated, cols):
-    """Copy every car's position, speed and clock into the rows of ``cols`` (3, cars);
-    return how many cars' episodes ended (terminated or truncated)."""
-    ended = 0
-    for b in range(states.shape[0]):
-        cols[0, b] = states[b, ST_POS]
-        cols[1, b] = states[b, ST_V]
-        cols[2, b] = states[b, ST_T]
-        if terminated[b] or truncated[b]:
-            ended += 1
-    return ended
+                    truncated, info_cols)
+    return _count_ended(terminated, truncated)
 
 
 @njit(**_KERNEL)

@@ -108,7 +108,7 @@ class LapEngine:
         self.qss_v = np.ascontiguousarray(self.qss.v_m_s)
         self.brake_env_v = np.ascontiguousarray(self.qss.v_brake_envelope_m_s)
         self.piece_grid = _piece_grid(self.qss)
-        self._work_buf: np.ndarray | None = None
+        self._work_buf: tuple[np.ndarray, np.ndarray] | None = None
         self.action_gain = float(config.action_gain)
         self.v_scale = float(self.vehicle.top_speed())
         cfg = np.zeros(dyn.N_CFG)
@@ -197,22 +197,30 @@ class LapEngine:
         dyn.observe_cars(states, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
                          self.preview_m, self.p, self.qss_s, self.qss_v, obs)
 
-    def step(self, states, actions, outs, rewards, obs, terminated, truncated) -> None:
-        """Step every car with raw ``actions`` (n,), pedal = clip(gain × action); NaN refused."""
-        kernel = dyn.step_cars_parallel if states.shape[0] >= dyn.PARALLEL_MIN_CARS else dyn.step_cars
-        bad = kernel(states, actions, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
-                     self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs,
-                     rewards, obs, terminated, truncated, self._work(states.shape[0]))
-        if bad >= 0:
-            raise InputError(f"FSLap action: pedal of car {bad} is NaN (allowed: a number in [−1, 1]; "
-                             "±inf and out-of-range values are clipped)")
+    def step(self, states, actions, outs, rewards, obs, terminated, truncated, info_cols=None) -> int:
+        """Step every car with raw ``actions`` (n,), pedal = clip(gain × action); NaN refused.
 
-    def _work(self, n: int) -> np.ndarray:
-        """The step kernel's scratch rows for n cars (it allocates nothing)."""
-        buf = self._work_buf
-        if buf is None or buf.shape[0] != n:
-            buf = self._work_buf = np.empty((n, dyn.N_WORK))
-        return buf
+        ``info_cols`` (3, n), if given, receives every car's position, speed and clock.
+        Returns how many cars' episodes ended in this step.
+        """
+        n = states.shape[0]
+        if info_cols is None:
+            info_cols = self._work(n)[1]
+        kernel = dyn.step_cars_parallel if n >= dyn.PARALLEL_MIN_CARS else dyn.step_cars
+        ended = kernel(states, actions, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap, self.p,
+                       self.qss_s, self.qss_t, self.qss_v, self.piece_grid, self.preview_m, outs,
+                       rewards, obs, terminated, truncated, self._work(n)[0], info_cols)
+        if ended < 0:  # −1 − the index of the first NaN action
+            raise InputError(f"FSLap action: pedal of car {-1 - ended} is NaN (allowed: a number in "
+                             "[−1, 1]; ±inf and out-of-range values are clipped)")
+        return ended
+
+    def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
+        bufs = self._work_buf
+        if bufs is None or bufs[0].shape[0] != n:
+            bufs = self._work_buf = (np.empty((n, dyn.N_WORK)), np.empty((3, n)))
+        return bufs
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4) -> np.ndarray:
         """QSS-following pedals (see ``dynamics.reference_pedals``)."""

@@ -37,6 +37,7 @@ class _Batch:
         self.rngs = [seeding.np_random(None)[0] for _ in range(n)]
         self.terminated = np.zeros(n, dtype=np.bool_)
         self.truncated = np.zeros(n, dtype=np.bool_)
+        self.n_ended = 0
 
     def seed(self, seed: int | Sequence[int] | None) -> None:
         if seed is None:
@@ -59,19 +60,23 @@ class _Batch:
         e.observe(sub, obs)
         self.obs[idx] = obs
 
-    def step(self, actions: Any, fresh: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Step all cars; (terminated, truncated) arrays (the batch's own buffers).
+    def step(self, actions: Any, fresh: bool = False, info_cols: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """Step all cars; (terminated, truncated) arrays (the batch's own buffers); ``n_ended``
+        counts the cars whose episode ended.
 
         ``fresh``: the kernel writes obs, rewards and flags into new arrays, which then become
         the batch's buffers, so a caller can hand them out without copying them.
+        ``info_cols`` (3, n): receives every car's position, speed and clock.
         """
         if fresh:
             obs, rewards = np.empty_like(self.obs), np.empty_like(self.rewards)
             terminated, truncated = np.empty_like(self.terminated), np.empty_like(self.truncated)
         else:
             obs, rewards, terminated, truncated = self.obs, self.rewards, self.terminated, self.truncated
-        self.engine.step(self.states, as_actions(actions, self.n), self.outs, rewards, obs,
-                         terminated, truncated)  # raises on NaN before anything moved
+        # (raises on a NaN action before anything moved)
+        self.n_ended = self.engine.step(self.states, as_actions(actions, self.n), self.outs, rewards, obs,
+                                        terminated, truncated, info_cols)
         self.obs, self.rewards, self.terminated, self.truncated = obs, rewards, terminated, truncated
         return terminated, truncated
 
@@ -137,12 +142,11 @@ class FSLapVectorEnv(VectorEnv):
         # The arrays returned are fresh ones the kernel wrote (no copies); the batch keeps
         # them only as its latest outputs and never writes to them again.
         b = self._batch
-        terminated, truncated = b.step(actions, fresh=True)
+        cols = np.empty((3, self.num_envs))  # s_m, v_m_s, lap_time_s, written by the kernel
+        terminated, truncated = b.step(actions, fresh=True, info_cols=cols)
         obs, rewards = b.obs, b.rewards
-        cols = np.empty((3, self.num_envs))
-        n_ended = dyn.info_columns(b.states, terminated, truncated, cols)
         info: dict[str, Any] = {}
-        if n_ended:
+        if b.n_ended:
             ended = terminated | truncated
             laps = [b.lap_info(i) for i in np.flatnonzero(ended)]
             info["lap"] = {k: _fill(self.num_envs, ended, [lap[k] for lap in laps]) for k in laps[0]}
@@ -163,7 +167,7 @@ class FSLapVectorEnv(VectorEnv):
             done = terminated | truncated
             self._prev_done = done if done.any() else None
         else:
-            self._prev_done = (terminated | truncated) if n_ended else None
+            self._prev_done = (terminated | truncated) if b.n_ended else None
         return obs, rewards, terminated, truncated, info
 
     def reference_actions(self) -> np.ndarray:
