@@ -2,9 +2,10 @@
 
     python scripts/endurance_agent_table.py runs/endurance_s0 runs/endurance_s1 ... [--stochastic 10]
 
-For each run folder: its best model (``best_model.zip``) drives the run's evaluation env once
-deterministically, plus N stochastic runs (finish rate under budget); printed against the
-energy-optimal run at the same budget (and at the agent's own energy) and the points-optimal score.
+For each run folder (or shipped agent folder: ``model.zip``): its best model (``best_model.zip``)
+drives the run's evaluation env once deterministically, plus N stochastic runs (finish rate under
+budget); printed against the energy-optimal run at the same budget (and at the agent's own energy)
+and the points-optimal score.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ def main() -> None:
     rows = []
     for run in args.runs:
         rec = json.loads((Path(run) / "record.json").read_text())
-        model = PPO.load(Path(run) / "best_model.zip", device="cpu")
+        path = Path(run) / "best_model.zip"
+        path = path if path.exists() else Path(run) / "model.zip"  # a run folder or a shipped agent
+        model = PPO.load(path, device="cpu")
         env = FSEnduranceEnv(**rec["eval_env_kwargs"])
         ev = endurance_record(env, model)
         fin = []

@@ -18,17 +18,23 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=60)
     ap.add_argument("--vehicle", default="ojaswat2020")
     args = ap.parse_args()
-    print("time-step error: energy-optimal lift points executed in the env (22 laps, 85 %)")
-    print("dt_s  env_time_s  optimum_s  gap  env_energy_kj  budget_kj  wall_s")
+    print("time-step error: energy-optimal lift points executed in the env (22 laps, 85 %; the run gets "
+          "0.1 % energy headroom: the executed optimum spends its budget to ~1e-4 either side)")
+    print("dt_s  env_time_s  optimum_s  gap  env_energy_kj  budget_kj  energy_vs_budget  T_opt(E_env)_s  "
+          "gap_at_own_energy  finished  wall_s")
     for dt in (0.05, 0.02, 0.01):
-        env = FSEnduranceEnv(vehicle=args.vehicle, energy_fraction=0.85, dt_s=dt)
-        e = env.engine
+        e = FSEnduranceEnv(vehicle=args.vehicle, energy_fraction=0.85, dt_s=dt).engine
+        env = FSEnduranceEnv(vehicle=args.vehicle, energy_kj=e.budget_kj * 1.001, dt_s=dt)
         ref = e.energy_optimal()
         t0 = time.perf_counter()
         run = run_endurance(env, replay_policy(e.energy_optimal_actions()))["run"]
         wall = time.perf_counter() - t0
+        t_own = e.energy_optimal(run["traction_energy_kj"]).time_s
         print(f"{dt:.2f}  {run['time_s']:.3f}  {ref.time_s:.3f}  {run['time_s'] / ref.time_s - 1:+.4%}  "
-              f"{run['traction_energy_kj']:.1f}  {e.budget_kj:.1f}  {wall:.2f}")
+              f"{run['traction_energy_kj']:.1f}  {e.budget_kj:.1f}  "
+              f"{run['traction_energy_kj'] / e.budget_kj - 1:+.4%}  {t_own:.3f}  "
+              f"{run['time_s'] / t_own - 1:+.4%}  "
+              f"{run['finished']}  {wall:.2f}")
     env = FSEnduranceEnv(vehicle=args.vehicle, energy_fraction=0.85)
     e = env.engine
     front = sorted(e.front)

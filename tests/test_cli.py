@@ -272,6 +272,8 @@ BAD_CONFIGS = {
     "n_envs zero": (_ppo(n_envs=0), ["'n_envs'"]),
     "n_timesteps as text": (_ppo(n_timesteps="2e6"), ["'n_timesteps'", "!!float"]),
     "learning_rate as text": (_ppo(learning_rate="6e-4"), ["'learning_rate'", "!!float 6e-4"]),
+    "learning_rate lin_ not a number": (_ppo(learning_rate="lin_fast"), ["'learning_rate'", "lin_RATE"]),
+    "learning_rate lin_ above 1": (_ppo(learning_rate="lin_2"), ["'learning_rate'", "rate ≤ 1"]),
     "gamma above 1": (_ppo(gamma=1.5), ["'gamma'"]),
     "batch_size 1": (_ppo(batch_size=1), ["'batch_size'"]),
     "batch_size above the rollout": (_ppo(batch_size=10**6), ["'batch_size'", "rollout"]),
@@ -303,6 +305,17 @@ def test_bad_config_is_refused_when_it_loads(tmp_path, case):
     assert "\n" not in message and message.startswith(str(tmp_path))
     for fragment in fragments:
         assert fragment in message, (fragment, message)
+
+
+def test_linear_learning_rate_is_sb3s_linear_schedule(tmp_path):
+    """RL Zoo's ``lin_RATE``: RATE at the start of learn(), falling linearly to 0 at its end."""
+    from fs_lap_env.rl.training import ppo_arguments
+
+    cfg = load_agent_config(_config(tmp_path, _ppo(learning_rate="lin_3e-4")))
+    assert cfg.ppo_kwargs["learning_rate"] == "lin_3e-4"  # the config keeps the text (records)
+    rate = ppo_arguments(cfg.ppo_kwargs)["learning_rate"]
+    assert [rate(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([3e-4, 1.5e-4, 0.0])
+    assert ppo_arguments({"learning_rate": 1e-3})["learning_rate"] == 1e-3
 
 
 @pytest.mark.parametrize("case", ["misspelt overspeed", "dt_s as text", "n_envs: abc", "gamma above 1",

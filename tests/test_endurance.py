@@ -97,16 +97,20 @@ def test_flat_out_runs_dry_and_is_a_dnf(env2: FSEnduranceEnv) -> None:
     assert run["return_penalty_s"] == pytest.approx(-(e.dnf_penalty_s + to_go))
 
 
-@pytest.mark.parametrize("dt_s, tol", [(0.05, 1.5e-3), (0.02, 6e-4)])
+@pytest.mark.parametrize("dt_s, tol", [(0.05, 1.5e-4), (0.02, 1e-4)])
 def test_energy_optimal_lift_points_executed_in_the_env(dt_s: float, tol: float) -> None:
-    """The time-step error of executing the optimum: under budget, slower by < tol, falling with dt."""
-    env = FSEnduranceEnv(laps=2, energy_fraction=0.85, dt_s=dt_s)
-    e = env.engine
-    ref = e.energy_optimal()
+    """The time-step error of executing the optimum: the env spends the optimum's energy up to its
+    integration error and is slower than the optimum at the energy it spent, by < tol.
+
+    The driver splits its steps at braking onsets and piece boundaries, so the executed optimum
+    spends its budget to 1e-4 (either side): the run gets 0.1 % headroom, or a hair's overspend
+    would end it dry metres before the line."""
+    e = FSEnduranceEnv(laps=2, energy_fraction=0.85, dt_s=dt_s).engine
+    env = FSEnduranceEnv(laps=2, energy_kj=e.budget_kj * 1.001, dt_s=dt_s)
     run = _run(env, e.energy_optimal_actions())
     assert run["finished"]
-    assert run["traction_energy_kj"] <= e.budget_kj
-    gap = run["time_s"] / ref.time_s - 1.0
+    assert run["traction_energy_kj"] == pytest.approx(e.budget_kj, rel=2e-4)
+    gap = run["time_s"] / e.energy_optimal(run["traction_energy_kj"]).time_s - 1.0
     assert 0.0 < gap < tol
 
 
@@ -206,7 +210,9 @@ def test_vector_env_matches_the_single_env() -> None:
 def test_points_reward_is_the_fs_score_at_the_end() -> None:
     env = FSEnduranceEnv(laps=2, energy_fraction=0.85, reward="points")
     e = env.engine
-    res = run_endurance(env, replay_policy(e.energy_optimal_actions()))
+    # the optimum's lift points at 0.1 % under the budget: the executed optimum spends its budget to
+    # 1e-4 either side (see test_energy_optimal_lift_points_executed_in_the_env)
+    res = run_endurance(env, replay_policy(e.energy_optimal_actions(e.budget_kj * 0.999)))
     run = res["run"]
     assert run["finished"]
     endu, eff, total = e.points(run["time_s"], run["traction_energy_kj"], True, 2)

@@ -44,13 +44,14 @@ def test_train_ship_and_compare_an_endurance_agent(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_shipped_endurance_agent_matches_its_record():
+@pytest.mark.parametrize("name", ["endurance_ojaswat2020", "endurance_ojaswat2020_85pct"])
+def test_shipped_endurance_agent_matches_its_record(name):
     from pathlib import Path
 
     from fs_lap_env.envs.endurance import FSEnduranceEnv
     from fs_lap_env.rl.endurance import load_endurance_agent, model_policy, run_endurance
 
-    agent = Path(__file__).resolve().parents[1] / "agents" / "endurance_ojaswat2020"
+    agent = Path(__file__).resolve().parents[1] / "agents" / name
     model, record = load_endurance_agent(agent)
     keys = ("config", "seed", "steps", "wall_time_s", "command", "evaluation", "eval_env_kwargs", "seeds")
     for key in keys:
@@ -65,3 +66,8 @@ def test_shipped_endurance_agent_matches_its_record():
     gap = run["time_s"] / ref.time_s - 1.0
     assert 0.0 < gap < 0.005  # the target: within 0.5 % of the energy-optimal run at the same energy
     assert all(s["finished"] and s["time_gap_to_energy_optimal"] < 0.005 for s in record["seeds"])
+    if name == "endurance_ojaswat2020":  # trained at the points-optimal budget: the 1-point target
+        budget = env.engine.points_optimal().lap_energy_kj
+        assert env.engine.budget_kj == pytest.approx(budget, rel=1e-3)
+        assert ev["points_gap_to_points_optimal"] > -1.0
+        assert all(s["points_gap_to_points_optimal"] > -1.0 for s in record["seeds"])

@@ -66,10 +66,34 @@ def _integer(x: Any) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
 
 
+def _learning_rate(x: Any) -> float | None:
+    """The initial rate of a ``learning_rate`` setting (a number, or RL Zoo's ``lin_RATE``: linear
+    from RATE to 0 over the run); None when it is neither or out of (0, 1]."""
+    if isinstance(x, str) and x.startswith("lin_"):
+        try:
+            x = float(x[4:])
+        except ValueError:
+            return None
+    return float(x) if _number(x) and 0 < x <= 1 else None
+
+
+def ppo_arguments(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The config's PPO keywords as SB3 takes them: ``lin_RATE`` becomes SB3's ``LinearSchedule``
+    (RATE at the start, 0 at the end of ``learn``'s total steps: progress_remaining × RATE)."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    args = dict(ppo_kwargs)
+    rate = args.get("learning_rate")
+    if isinstance(rate, str):
+        args["learning_rate"] = LinearSchedule(float(rate[4:]), 0.0, 1.0)
+    return args
+
+
 # PPO keyword → (test, allowed values in words). Every key is a parameter of SB3's PPO.__init__
 # (tested); the ones fs-lap sets itself (env, seed, device, verbose, tensorboard_log) are not here.
 PPO_SETTINGS: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "learning_rate": (lambda x: _number(x) and 0 < x <= 1, "a number, 0 < rate ≤ 1"),
+    "learning_rate": (lambda x: _learning_rate(x) is not None,
+                      "a number 0 < rate ≤ 1, or lin_RATE (RL Zoo: linear from RATE to 0 over the run)"),
     "n_steps": (lambda x: _integer(x) and 1 <= x <= 10**6, "an integer 1…1e6 (steps per env per update)"),
     "batch_size": (lambda x: _integer(x) and 2 <= x <= 10**7, "an integer ≥ 2"),
     "n_epochs": (lambda x: _integer(x) and 1 <= x <= 1000, "an integer 1…1000"),
@@ -518,7 +542,7 @@ def train(config: AgentConfig, run_dir: str | Path, resume: bool = False, total_
             eval_path.unlink()
         try:
             model = PPO(config.policy, vec, seed=config.seed, device="cpu", verbose=verbose,
-                        tensorboard_log=str(run_dir / "tb"), **config.ppo_kwargs)
+                        tensorboard_log=str(run_dir / "tb"), **ppo_arguments(config.ppo_kwargs))
         except (TypeError, ValueError, AssertionError, KeyError) as exc:  # what validation cannot see
             raise InputError(f"{config.path}: PPO refused the settings "
                              f"({type(exc).__name__}: {exc})") from None

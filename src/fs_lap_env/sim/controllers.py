@@ -19,6 +19,7 @@ from fs_lap_env.sim.layout import (
     ST_ENERGY,
     ST_G0,
     ST_G1,
+    ST_PIECE,
     ST_POS,
     ST_T,
     ST_TRAV,
@@ -182,6 +183,69 @@ def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env
                             out_pedals)
 
 
+@njit(cache=True)
+def _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, event_trav, piece,
+                  trial, out):
+    """Write into ``cfg_short`` the shortest step of ``ped`` from car ``b``'s state that passes the
+    travelled distance ``event_trav`` (``piece`` < 0) or leaves piece ``piece`` (bisection on the
+    step length to 1e-7 s; a copy of ``cfg`` otherwise)."""
+    for k in range(cfg_short.shape[0]):
+        cfg_short[k] = cfg[k]
+    lo, hi = 0.0, cfg[CF_DT]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        cfg_short[CF_DT] = mid
+        trial[0, :] = states[b]
+        advance_car(trial, 0, ped, cfg_short, piece_s, piece_kappa, piece_cap, p, out)
+        if piece < 0:
+            passed = trial[0, ST_TRAV] > event_trav
+        else:
+            passed = int(trial[0, ST_PIECE]) != piece
+        if passed:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo < 1e-7:
+            break
+    cfg_short[CF_DT] = hi
+
+
+_ONSET_MIN_S = 1e-4  # a braking onset closer than this to the step's start is not split off
+
+
+@njit(cache=True)
+def _onset_step_s(states, b, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s, env_v, g0, g1,
+                  margin, trial, out):
+    """The longest step (s, < cfg[CF_DT]) of pedal ``up`` from car ``b``'s state that ends under the
+    envelope with a recoverable full braking from its end (``_pedal_ok``), or 0 where none of
+    ``_ONSET_MIN_S`` or more is found. Bisection on the step length with the one-step test, then
+    the look-ahead on the result, shrinking it (× 0.8, up to 8 times) where refused. Writes
+    ``cfg_short`` (a copy of ``cfg`` with the step found, or garbage when 0 is returned)."""
+    for k in range(cfg_short.shape[0]):
+        cfg_short[k] = cfg[k]
+    lo, hi = 0.0, cfg[CF_DT]
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        cfg_short[CF_DT] = mid
+        if _step_ok(states, b, up, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s, env_v, g0, g1,
+                    margin, trial, out):
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-6:
+            break
+    tau = lo
+    for _ in range(8):
+        if tau < _ONSET_MIN_S:
+            return 0.0
+        cfg_short[CF_DT] = tau
+        if _pedal_ok(states, b, up, cfg_short, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, g0, g1,
+                     margin, trial, out):
+            return tau
+        tau *= 0.8
+    return 0.0
+
+
 # Outcomes of ``drive_strategy`` for one car (one decision).
 DRIVE_REACHED = 0  # the decision's end distance was reached
 DRIVE_FINISHED = 1  # the car crossed its finish distance (ST_FINISH: the line or the driver change)
@@ -208,12 +272,13 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
     """
     trial = np.empty((1, N_STATE))
     tout = np.empty((1, N_OUT))
-    dt = cfg[CF_DT]
+    following = np.zeros(1, dtype=np.bool_)  # the last step's pedal was bound by the envelope
     for b in range(states.shape[0]):
         if not active[b]:
             continue
         status[b] = DRIVE_REACHED
         excess_max[b] = 0.0
+        following[0] = False
         while True:
             trav = states[b, ST_TRAV]
             if trav >= end_s[b] - _EVENT_TOL_M:
@@ -227,25 +292,33 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
                                          env_v, 0, env_s.shape[0], margin, trial, tout)
             trial[0, :] = states[b]
             advance_car(trial, 0, ped, c, piece_s, piece_kappa, piece_cap, p, tout)
-            if trial[0, ST_TRAV] > event + _EVENT_TOL_M and tout[0, OUT_FINISHED] < 0.5:
-                for k in range(cfg_short.shape[0]):
-                    cfg_short[k] = cfg[k]
-                lo, hi = 0.0, dt
-                for _ in range(40):
-                    mid = 0.5 * (lo + hi)
-                    cfg_short[CF_DT] = mid
-                    trial[0, :] = states[b]
-                    advance_car(trial, 0, ped, cfg_short, piece_s, piece_kappa, piece_cap, p, tout)
-                    if trial[0, ST_TRAV] > event:
-                        hi = mid
-                    else:
-                        lo = mid
-                    if hi - lo < 1e-7:
-                        break
-                cfg_short[CF_DT] = hi
+            crosses_event = trial[0, ST_TRAV] > event + _EVENT_TOL_M and tout[0, OUT_FINISHED] < 0.5
+            bound = ped < up - 1e-9  # the envelope or a cap holds the pedal under the driver's cap
+            if crosses_event:
+                # the step that would pass the lift point or the decision's end ends there
+                _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, event, -1,
+                              trial, tout)
                 c = cfg_short
                 ped = capped_reference_pedal(states, b, up, c, cfg, piece_s, piece_kappa, piece_cap, p, env_s,
                                              env_v, 0, env_s.shape[0], margin, trial, tout)
+            elif bound and int(trial[0, ST_PIECE]) != int(states[b, ST_PIECE]):
+                # a held step that would leave the piece (a corner's exit, the entry after braking)
+                # ends at its boundary, so the next step's pedal is that of the next piece
+                _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, 0.0,
+                              int(states[b, ST_PIECE]), trial, tout)
+                c = cfg_short
+                ped = capped_reference_pedal(states, b, up, c, cfg, piece_s, piece_kappa, piece_cap, p, env_s,
+                                             env_v, 0, env_s.shape[0], margin, trial, tout)
+            elif bound and not following[0]:
+                # a braking onset: hold ``up`` until the car meets the envelope (a shortened step)
+                # instead of a partial pedal for the whole step
+                tau = _onset_step_s(states, b, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s,
+                                    env_v, 0, env_s.shape[0], margin, trial, tout)
+                if tau > 0.0:
+                    cfg_short[CF_DT] = tau
+                    c = cfg_short
+                    ped = up
+            following[0] = ped < up - 1e-9
             advance_car(states, b, ped, c, piece_s, piece_kappa, piece_cap, p, outs)
             if outs[b, OUT_EXCESS] > excess_max[b]:
                 excess_max[b] = outs[b, OUT_EXCESS]
