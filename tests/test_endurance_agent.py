@@ -71,3 +71,17 @@ def test_shipped_endurance_agent_matches_its_record(name):
         assert env.engine.budget_kj == pytest.approx(budget, rel=1e-3)
         assert ev["points_gap_to_points_optimal"] > -1.0
         assert all(s["points_gap_to_points_optimal"] > -1.0 for s in record["seeds"])
+
+
+@pytest.mark.slow
+def test_endurance_cli_runs_an_agent_at_its_own_budget_unless_told(capsys):
+    """No budget flag with --agent: the agent's record's budget (the shipped one: 95 % of flat out)."""
+    assert main(["endurance", "--laps", "2", "--agent", "agents/endurance_ojaswat2020", "--json", "-"]) == 0
+    rows = {r["strategy"]: r for r in json.loads(capsys.readouterr().out)}
+    flat = rows["energy-optimal"]["traction_energy_kj"]
+    assert main(["endurance", "--laps", "2", "--budget-fraction", "0.95", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)[1]["traction_energy_kj"] == pytest.approx(flat, rel=1e-9)
+    assert main(["endurance", "--laps", "2", "--agent", "agents/endurance_ojaswat2020", "--budget-fraction",
+                 "0.85", "--json", "-"]) == 0
+    told = {r["strategy"]: r for r in json.loads(capsys.readouterr().out)}
+    assert told["energy-optimal"]["traction_energy_kj"] < flat * 0.9

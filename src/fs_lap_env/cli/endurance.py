@@ -6,7 +6,8 @@
 
 Rows: flat out (runs dry when the budget binds: a DNF), the energy-optimal run at the budget, the
 points-optimal run (the budget on the front that maximises the FS points) and, with ``--agent``, a
-shipped strategy agent driving ``FSEndurance-v0`` at the same budget. Columns: endurance time,
+shipped strategy agent driving ``FSEndurance-v0`` at the same budget (with no budget flag, the
+agent's own: its record's). Columns: endurance time,
 traction energy, fuel or kWh, endurance / efficiency / total points (FSAE D.12.13, D.13.5), finished.
 ``--json F`` (``-``: stdout) writes a list of rows with ``strategy``, ``time_s``,
 ``traction_energy_kj``, ``endurance_points``, ``efficiency_points``, ``total_points``, ``finished``
@@ -50,7 +51,8 @@ def add_parser(commands: CommandRegistry) -> None:
     budget.add_argument("--budget-kj", type=bounded_float(0.0, 1e8, low_open=True, unit="kJ"), metavar="E",
                         help="traction energy at the wheel for the run [kJ]")
     budget.add_argument("--budget-fraction", type=bounded_float(0.0, 2.0, low_open=True, unit="× flat out"),
-                        metavar="F", help="budget as a fraction of the flat-out run's energy (default 0.85)")
+                        metavar="F", help="budget as a fraction of the flat-out run's energy (default 0.85; "
+                        "with --agent: the agent's own budget)")
     p.add_argument("--laps", type=whole_number(1, 100), default=None, metavar="N",
                    help="laps (default: 22 km over the lap length, rounded)")
     p.add_argument("--no-driver-change", action="store_true", help="no driver-change stop at half distance")
@@ -80,6 +82,8 @@ def run(args) -> int:
     if args.agent is not None and not Path(args.agent).is_dir():
         raise InputError(f"--agent {args.agent}: no such agent folder")
     kwargs = _env_kwargs(args)
+    if args.agent is not None and not any(k in kwargs for k in BUDGET_KEYS):
+        kwargs.update(_agent_budget(args.agent))  # no budget given: the agent's own
     engine = EnduranceEngine(EnduranceConfig(**kwargs))
     rows = [engine.flat_out(), engine.energy_optimal()]
     best = engine.points_optimal()
@@ -111,14 +115,25 @@ def _renamed(result, name: str):
     return replace(result, strategy=name)
 
 
+BUDGET_KEYS = ("energy_kj", "energy_fraction", "fuel_l", "battery_kwh")
+
+
+def _agent_budget(agent_dir: str) -> dict[str, Any]:
+    """The budget the agent was evaluated at (its record's ``eval_env_kwargs``), as env keywords."""
+    from fs_lap_env.rl.endurance import read_record_file
+
+    record = read_record_file(Path(agent_dir) / "record.json")
+    own = record.get("eval_env_kwargs") or {}
+    return {k: own[k] for k in BUDGET_KEYS if k in own}
+
+
 def _agent_row(agent_dir: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     from fs_lap_env.envs.endurance import FSEnduranceEnv
     from fs_lap_env.rl.endurance import load_endurance_agent, model_policy, run_endurance
 
     model, record = load_endurance_agent(agent_dir)
     # the agent drives this command's task: its budget (and track, car, laps) replace the record's
-    budget_keys = ("energy_kj", "energy_fraction", "fuel_l", "battery_kwh")
-    own = {k: v for k, v in (record.get("eval_env_kwargs") or {}).items() if k not in budget_keys}
+    own = {k: v for k, v in (record.get("eval_env_kwargs") or {}).items() if k not in BUDGET_KEYS}
     env_kwargs = {**own, **kwargs}
     env = FSEnduranceEnv(**env_kwargs)
     if env.observation_space.shape != model.observation_space.shape or \

@@ -62,7 +62,9 @@ class FSEnduranceEnv(gym.Env):
       The reference driver (``sim.controllers.drive_strategy``) executes it: the QSS-following
       pedal capped at u_max up to the lift point, then coasting, braking only where the braking
       envelope demands it, until the zone ends (the corner entry); lift point and zone end are
-      hit exactly (the step is shortened there), not rounded to dt.
+      hit exactly (the step is shortened there), not rounded to dt, and so are a corner's exit
+      (a step held by a cap ends at its piece's boundary) and a braking onset (the pedal is kept
+      until the car meets the braking envelope).
     * ``control="pedal"``: `Box(-1, 1, (1,), float32)`, the FSLap pedal, one step of ``dt_s``.
 
     ## Observation Space
@@ -106,7 +108,8 @@ class FSEnduranceEnv(gym.Env):
     time (no driver change, a constant of the task): it falls one for one with the endurance
     time. The **optimum's return** is ``T_qss − T_opt(E)``, T_opt the energy-optimal run at the
     budget E (on fb2020_endurance with ojaswat2020 at 85 %: 1501.43 − 1512.25 = −10.82 s; the
-    env's reference driver executing the optimal lift points gets −12.88 s, its time-step error).
+    env's reference driver executing the optimal lift points gets −10.93 s, its time-step error,
+    given 0.1 % energy headroom: it spends the budget to about 1e-4 either side).
     A DNF (running dry, leaving the track, stopping) ends the run there with the penalty
     ``dnf_penalty_s`` (default 0.45 × the flat-out time: the margin to Tmax = 1.45 Tmin of FSAE
     D.12.13.1) plus the QSS time still to go (FSLap's crash rule), so every DNF returns less than
@@ -178,7 +181,10 @@ class FSEnduranceEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. Since the release of the points-optimal agent, the strategy driver
+      also splits its steps at corner exits and braking onsets: executing the energy-optimal lift
+      points costs +0.007 % at dt 0.05 s instead of +0.136 % (the observation, action and reward
+      are unchanged; strategy times measured before are up to that much slower).
     """
 
     metadata = {"render_modes": []}
