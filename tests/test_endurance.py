@@ -114,6 +114,52 @@ def test_energy_optimal_lift_points_executed_in_the_env(dt_s: float, tol: float)
     assert 0.0 < gap < tol
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("dt_s, substeps", [(0.1, 1), (0.2, 2)])
+def test_coarse_substeps_sell_no_more_than_the_measured_time_step_error(dt_s: float, substeps: int) -> None:
+    """With 0.1 s sub-steps the integrator's error in acceleration (the standing starts) is a small
+    gain for fs_electric: the executed optimum came up to 0.027 % *faster* than the exact optimum at
+    its own energy (docs/strategy.md §5). The bound the docs state for such steps is 0.05 %; at the
+    default 0.025 s sub-steps every run measured is slower (the tests above)."""
+    rng = np.random.default_rng(3)
+    for fraction in (0.85, 1.0):
+        e = FSEnduranceEnv(laps=2, energy_fraction=fraction, dt_s=dt_s, substeps=substeps,
+                           vehicle="fs_electric").engine
+        env = FSEnduranceEnv(laps=2, energy_kj=e.budget_kj * 1.002, dt_s=dt_s, substeps=substeps,
+                             vehicle="fs_electric")
+        eo = e.energy_optimal_actions()
+        for k in range(4):
+            acts = eo if k == 0 else np.clip(eo + rng.normal(0.0, 0.05, eo.shape), -1, 1).astype(np.float32)
+            run = _run(env, acts)
+            if run["finished"]:
+                gap = run["time_s"] / env.engine.energy_optimal(run["traction_energy_kj"]).time_s - 1.0
+                assert gap > -5e-4, (fraction, k, gap)
+
+
+@pytest.mark.slow
+def test_strategy_driver_splits_only_checked_steps_at_coarse_dt() -> None:
+    """A regression the hostile review found: splitting a held step at a piece boundary when its
+    pedal is the untested full brake (no pedal passes the look-ahead) took the consistent car into
+    a decreasing-radius turn 0.36 m/s over its cap at dt 0.2 s (generated seed 1 000 010): a crash.
+    Splits are now taken only when the split pedal passes the one-step test and the look-ahead; the
+    run finishes with the overspeed of the unsplit driver's order (6.6e-3 m/s before the splits)."""
+    from fs_lap_env.models.track_gen import generate_track
+
+    track = generate_track(1_000_010, "endurance")
+    for dt_s, substeps in ((0.2, 2), (0.1, 1)):
+        env = FSEnduranceEnv(laps=1, driver_change=False, energy_fraction=1.0, dt_s=dt_s, substeps=substeps,
+                             vehicle="ojaswat2020_consistent", track=track)
+        env.reset(seed=0)
+        worst = 0.0
+        while True:
+            _, _, terminated, truncated, info = env.step(np.array([-1.0, 1.0], dtype=np.float32))
+            worst = max(worst, float(env._batch._excess[0]))
+            if terminated or truncated:
+                break
+        assert info["run"]["dnf_reason"] != "crashed", (dt_s, worst)
+        assert worst < 0.03, (dt_s, worst)
+
+
 def test_energy_optimal_reference_is_the_solver_on_each_stint(env2: FSEnduranceEnv) -> None:
     e = env2.engine
     one = solve_energy_optimal(unrolled_track(load_track("fb2020_endurance"), 1), e.vehicle,

@@ -210,6 +210,31 @@ def _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_ca
     cfg_short[CF_DT] = hi
 
 
+@njit(cache=True)
+def _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s, env_v,
+                       margin, trial, out, split_pedal):
+    """Whether car ``b``'s held step of ``ped`` (which would leave its piece) is split at the piece's
+    boundary: ``cfg_short`` gets the step that ends there and ``split_pedal[0]`` its pedal.
+
+    The step length is found for ``ped``, the pedal solved again for that length (it can be lower),
+    and the length once more for that pedal; the split counts only if the final pedal passes the
+    one-step test and the look-ahead (``_pedal_ok``) on the final length. Otherwise (e.g. the full
+    step's pedal is the untested −1 of a car that cannot be proven safe) the full step is kept."""
+    g1 = env_s.shape[0]
+    piece = int(states[b, ST_PIECE])
+    _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, 0.0, piece, trial, out)
+    ped2 = capped_reference_pedal(states, b, up, cfg_short, cfg, piece_s, piece_kappa, piece_cap, p, env_s,
+                                  env_v, 0, g1, margin, trial, out)
+    if ped2 < ped:
+        _shorten_step(states, b, ped2, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, 0.0, piece, trial,
+                      out)
+    if not _pedal_ok(states, b, ped2, cfg_short, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, 0, g1,
+                     margin, trial, out):
+        return False
+    split_pedal[0] = ped2
+    return True
+
+
 _ONSET_MIN_S = 1e-4  # a braking onset closer than this to the step's start is not split off
 
 
@@ -273,6 +298,7 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
     trial = np.empty((1, N_STATE))
     tout = np.empty((1, N_OUT))
     following = np.zeros(1, dtype=np.bool_)  # the last step's pedal was bound by the envelope
+    split_pedal = np.zeros(1)
     for b in range(states.shape[0]):
         if not active[b]:
             continue
@@ -303,12 +329,14 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
                                              env_v, 0, env_s.shape[0], margin, trial, tout)
             elif bound and int(trial[0, ST_PIECE]) != int(states[b, ST_PIECE]):
                 # a held step that would leave the piece (a corner's exit, the entry after braking)
-                # ends at its boundary, so the next step's pedal is that of the next piece
-                _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, 0.0,
-                              int(states[b, ST_PIECE]), trial, tout)
-                c = cfg_short
-                ped = capped_reference_pedal(states, b, up, c, cfg, piece_s, piece_kappa, piece_cap, p, env_s,
-                                             env_v, 0, env_s.shape[0], margin, trial, tout)
+                # ends at its boundary, so the next step's pedal is that of the next piece. The
+                # pedal is solved again for the shorter step and the length again for that pedal
+                # (it ends at the boundary, not just before it); the split is taken only if that
+                # pedal passes the one-step test and the look-ahead on it, else the full step is
+                if _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p,
+                                      env_s, env_v, margin, trial, tout, split_pedal):
+                    c = cfg_short
+                    ped = split_pedal[0]
             elif bound and not following[0]:
                 # a braking onset: hold ``up`` until the car meets the envelope (a shortened step)
                 # instead of a partial pedal for the whole step
