@@ -207,7 +207,7 @@ def _record(**change) -> dict:
     ('{"eval_env_kwargs": {', "not valid JSON"),
     ("[1, 2]", "expected a JSON object"),
     ('{"seed": 0}', "no 'eval_env_kwargs'"),
-    (json.dumps({"eval_env_kwargs": "fb2020"}), "expected a mapping"),
+    (json.dumps({"eval_env_kwargs": "fb2020"}), "expected a mapping of env settings, got 'fb2020'"),
     (json.dumps(_record(overspeeed="penalty")), "unknown env setting 'overspeeed'"),
     (json.dumps(_record(dt_s="0.05")), "'dt_s'"),
     (json.dumps(_record(laps=True)), "'laps'"),

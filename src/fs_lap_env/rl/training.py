@@ -194,7 +194,7 @@ def validate_env_kwargs(kwargs: Any, where: str, env_id: str = ENV_ID) -> dict[s
     if kwargs is None:
         return {}
     if not isinstance(kwargs, dict):
-        raise InputError(f"{where}: expected a mapping of env settings, got {_type_hint(kwargs)}")
+        raise InputError(f"{where}: expected a mapping of env settings, {_type_hint(kwargs)}")
     cls = _config_class_of(env_id)
     allowed = env_setting_names(env_id)
     unknown = [str(k) for k in kwargs if k not in allowed]
