@@ -82,16 +82,22 @@ def run(args) -> int:
     if args.agent is not None and not Path(args.agent).is_dir():
         raise InputError(f"--agent {args.agent}: no such agent folder")
     kwargs = _env_kwargs(args)
-    if args.agent is not None and not any(k in kwargs for k in BUDGET_KEYS):
-        kwargs.update(_agent_budget(args.agent))  # no budget given: the agent's own
+    agent = None
+    if args.agent is not None:
+        from fs_lap_env.rl.endurance import load_endurance_agent
+
+        agent = load_endurance_agent(args.agent)  # (model, record)
+        if not any(k in kwargs for k in BUDGET_KEYS):  # no budget given: the agent's own
+            own = agent[1].get("eval_env_kwargs") or {}
+            kwargs.update({k: own[k] for k in BUDGET_KEYS if k in own})
     engine = EnduranceEngine(EnduranceConfig(**kwargs))
     rows = [engine.flat_out(), engine.energy_optimal()]
     best = engine.points_optimal()
     rows.append(engine.energy_optimal(best.lap_energy_kj))
     rows[-1] = _renamed(rows[-1], "points-optimal")
     agent_run = None
-    if args.agent is not None:
-        agent_run = _agent_row(args.agent, kwargs)
+    if agent is not None:
+        agent_run = _agent_row(args.agent, *agent, kwargs)
         rows.append(agent_run["result"])
     out = [_row(r) for r in rows]
     if args.plot:
@@ -118,20 +124,10 @@ def _renamed(result, name: str):
 BUDGET_KEYS = ("energy_kj", "energy_fraction", "fuel_l", "battery_kwh")
 
 
-def _agent_budget(agent_dir: str) -> dict[str, Any]:
-    """The budget the agent was evaluated at (its record's ``eval_env_kwargs``), as env keywords."""
-    from fs_lap_env.rl.endurance import read_record_file
-
-    record = read_record_file(Path(agent_dir) / "record.json")
-    own = record.get("eval_env_kwargs") or {}
-    return {k: own[k] for k in BUDGET_KEYS if k in own}
-
-
-def _agent_row(agent_dir: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+def _agent_row(agent_dir: str, model: Any, record: dict[str, Any], kwargs: dict[str, Any]) -> dict[str, Any]:
     from fs_lap_env.envs.endurance import FSEnduranceEnv
-    from fs_lap_env.rl.endurance import load_endurance_agent, model_policy, run_endurance
+    from fs_lap_env.rl.endurance import model_policy, run_endurance
 
-    model, record = load_endurance_agent(agent_dir)
     # the agent drives this command's task: its budget (and track, car, laps) replace the record's
     own = {k: v for k, v in (record.get("eval_env_kwargs") or {}).items() if k not in BUDGET_KEYS}
     env_kwargs = {**own, **kwargs}

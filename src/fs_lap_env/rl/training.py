@@ -85,7 +85,7 @@ def ppo_arguments(ppo_kwargs: dict[str, Any]) -> dict[str, Any]:
     args = dict(ppo_kwargs)
     rate = args.get("learning_rate")
     if isinstance(rate, str):
-        args["learning_rate"] = LinearSchedule(float(rate[4:]), 0.0, 1.0)
+        args["learning_rate"] = LinearSchedule(_learning_rate(rate), 0.0, 1.0)
     return args
 
 

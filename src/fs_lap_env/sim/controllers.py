@@ -212,9 +212,9 @@ def _shorten_step(states, b, ped, cfg, cfg_short, piece_s, piece_kappa, piece_ca
 
 @njit(cache=True)
 def _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s, env_v,
-                       margin, trial, out, split_pedal):
-    """Whether car ``b``'s held step of ``ped`` (which would leave its piece) is split at the piece's
-    boundary: ``cfg_short`` gets the step that ends there and ``split_pedal[0]`` its pedal.
+                       margin, trial, out):
+    """(split, pedal): whether car ``b``'s held step of ``ped`` (which would leave its piece) is split
+    at the piece's boundary, and the split step's pedal; ``cfg_short`` gets the step that ends there.
 
     The step length is found for ``ped``, the pedal solved again for that length (it can be lower),
     and the length once more for that pedal; the split counts only if the final pedal passes the
@@ -230,9 +230,8 @@ def _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s, piece_kappa,
                       out)
     if not _pedal_ok(states, b, ped2, cfg_short, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, 0, g1,
                      margin, trial, out):
-        return False
-    split_pedal[0] = ped2
-    return True
+        return False, ped
+    return True, ped2
 
 
 _ONSET_MIN_S = 1e-4  # a braking onset closer than this to the step's start is not split off
@@ -297,14 +296,13 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
     """
     trial = np.empty((1, N_STATE))
     tout = np.empty((1, N_OUT))
-    following = np.zeros(1, dtype=np.bool_)  # the last step's pedal was bound by the envelope
-    split_pedal = np.zeros(1)
+    following = False  # the last step's pedal was bound by the envelope or a cap
     for b in range(states.shape[0]):
         if not active[b]:
             continue
         status[b] = DRIVE_REACHED
         excess_max[b] = 0.0
-        following[0] = False
+        following = False
         while True:
             trav = states[b, ST_TRAV]
             if trav >= end_s[b] - _EVENT_TOL_M:
@@ -332,21 +330,22 @@ def drive_strategy(states, outs, active, lift_s, end_s, upper, cfg, cfg_short, p
                 # ends at its boundary, so the next step's pedal is that of the next piece. The
                 # pedal is solved again for the shorter step and the length again for that pedal
                 # (it ends at the boundary, not just before it); the split is taken only if that
-                # pedal passes the one-step test and the look-ahead on it, else the full step is
-                if _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p,
-                                      env_s, env_v, margin, trial, tout, split_pedal):
+                # pedal passes the one-step test and the look-ahead on it, else the full step is kept
+                split, split_ped = _split_at_boundary(states, b, ped, up, cfg, cfg_short, piece_s,
+                                                      piece_kappa, piece_cap, p, env_s, env_v, margin, trial,
+                                                      tout)
+                if split:
                     c = cfg_short
-                    ped = split_pedal[0]
-            elif bound and not following[0]:
+                    ped = split_ped
+            elif bound and not following:
                 # a braking onset: hold ``up`` until the car meets the envelope (a shortened step)
                 # instead of a partial pedal for the whole step
                 tau = _onset_step_s(states, b, up, cfg, cfg_short, piece_s, piece_kappa, piece_cap, p, env_s,
                                     env_v, 0, env_s.shape[0], margin, trial, tout)
-                if tau > 0.0:
-                    cfg_short[CF_DT] = tau
+                if tau > 0.0:  # cfg_short holds that step
                     c = cfg_short
                     ped = up
-            following[0] = ped < up - 1e-9
+            following = ped < up - 1e-9
             advance_car(states, b, ped, c, piece_s, piece_kappa, piece_cap, p, outs)
             if outs[b, OUT_EXCESS] > excess_max[b]:
                 excess_max[b] = outs[b, OUT_EXCESS]
