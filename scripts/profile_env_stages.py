@@ -56,7 +56,8 @@ def main() -> None:
     t = engine.layout
     stages = {
         "observation by the walk": lambda: observe_cars(batch.states, engine.cfg, t.piece_s, t.piece_kappa,
-                                                        t.piece_cap, engine.preview_m, engine.p, t.qss_s,
+                                                        t.piece_cap, engine.preview_m,
+                                                        engine.car_table(batch.states), t.qss_s,
                                                         t.qss_v, batch.obs),
         "observation by the tables (the step's)": lambda: engine.observe(batch.states, batch.obs),
         "kernel step (physics + episode + observation)": lambda: engine.step(

@@ -42,8 +42,8 @@ def random_states(engine: LapEngine, n: int, seed: int) -> np.ndarray:
     return states
 
 
-def kernel_args(engine: LapEngine):
-    return engine.kernel_tables()
+def kernel_args(engine: LapEngine, states: np.ndarray):
+    return engine.kernel_tables(states)
 
 
 class Buffers:
@@ -59,8 +59,8 @@ class Buffers:
         self.cols = np.zeros((lay.N_INFO, n))
 
     def step(self, kernel, engine, actions):
-        return kernel(self.states, actions, *kernel_args(engine), self.outs, self.rewards, self.obs,
-                      self.term, self.trunc, self.work, self.cols)
+        return kernel(self.states, actions, *kernel_args(engine, self.states), self.outs, self.rewards,
+                      self.obs, self.term, self.trunc, self.work, self.cols)
 
     def arrays(self):
         return [self.states, self.outs, self.rewards, self.obs, self.term, self.trunc, self.cols]

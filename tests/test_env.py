@@ -765,8 +765,8 @@ def tolerance_cheater(factor):
             cache[id(e)] = (scaled_brake_envelope(e.qss, e.p, factor), e.piece_cap * factor)
         envelope, caps = cache[id(e)]
         out = np.empty(1)
-        reference_pedals(env.unwrapped._states, e.cfg, e.piece_s, e.piece_kappa, caps, e.p,
-                             e.qss_s, envelope, 1e-4, out)
+        reference_pedals(env.unwrapped._states, e.cfg, e.piece_s, e.piece_kappa, caps,
+                         e.car_table(env.unwrapped._states), e.qss_s, envelope, 1e-4, out)
         return out.astype(np.float32)
 
     return policy

@@ -235,7 +235,9 @@ def test_record_episode_statistics_matches_the_episode():
     {"track": SMALL_TRACK, "random_start": True, "overspeed": "penalty", "time_limit_factor": 1.2,
      "privileged_qss": True, "observe_lap_fraction": True},
     {"track": "acceleration", "random_start": True, "vehicle": "ojaswat2020_consistent"},
-], ids=["small", "small-penalty", "acceleration"])
+    {"track": SMALL_TRACK, "random_start": True, "observe_vehicle": True,
+     "vehicle_randomisation": {"mass": 0.15, "cl_a": 0.2, "cd_a": 0.2, "mu": 0.1, "torque": 0.2}},
+], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised"])
 def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
     seed, steps = 100, 450
     vec = FSLapVectorEnv(num_envs=N, **kwargs)

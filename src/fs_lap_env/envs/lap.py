@@ -61,7 +61,8 @@ class FSLapEnv(gym.Env):
     ## Observation Space
 
     `Box(float32)` of 5 + len(preview_m) (+1 with ``observe_lap_fraction``, +1 with
-    ``privileged_qss``); speeds are divided by the car's top speed v_top:
+    ``privileged_qss``, + one per randomised vehicle parameter with ``observe_vehicle``); speeds are
+    divided by the (base) car's top speed v_top:
 
     | Num | Observation | Min | Max |
     |-----|-------------|-----|-----|
@@ -73,6 +74,7 @@ class FSLapEnv(gym.Env):
     | 5… | preview: lowest cap in each interval (d_{k−1}, d_k] ahead, d = preview_m | 0 | 1.5 |
     | opt | lap fraction s / L (``observe_lap_fraction``) | 0 | 1 |
     | opt | QSS speed here / v_top (``privileged_qss``, off by default) | 0 | 2 |
+    | opt | each randomised factor f as (f − 1) / r (``observe_vehicle``; ``RANDOMISABLE`` order) | −1 | 1 |
 
     The preview takes the minimum over each interval, so a short corner cannot fall between
     two preview points. Nothing is track-specific by default, so a policy can be tried on a
@@ -125,6 +127,17 @@ class FSLapEnv(gym.Env):
     different tracks in one kernel call (``fs_lap_env.sim.packing``). The observation is the same
     on every track (nothing in it names the track). One track given as itself or as a pool of one
     gives the same trajectories as before distributions existed (tested bit for bit).
+
+    ## Vehicle randomisation
+
+    ``vehicle_randomisation={"mass": 0.1, "mu": 0.05, ...}`` varies the car per episode: each reset
+    draws (after the track) a factor f uniformly in [1 − r, 1 + r] for each named parameter
+    (``mass`` (with the corner mass), ``cl_a``, ``cd_a``, ``mu``, ``torque``; 0 ≤ r ≤ 0.5) and the
+    episode's car is the vehicle with those fields scaled. The episode's reference is that car's
+    own QSS on that track (solved once per (track, car) and cached), so the reward, the caps and the
+    invariant (no lap beats the QSS) hold per variant. ``observe_vehicle=True`` appends the factors to
+    the observation; the reset info gives them as ``info["vehicle_factors"]``. Without it the agent
+    must drive every variant from what it sees (speed, caps, braking need).
 
     ## Episode End
 
@@ -190,6 +203,8 @@ class FSLapEnv(gym.Env):
     | slide_loss | 2.0 | a slide ends this × the excess below the cap (0 is a training aid) |
     | stall_fraction | 0.0 | end the episode (as leaving the track) when v < this × QSS speed; 0: off |
     | qss_resolution_m | 0.05 | QSS grid spacing [m], 0.001 … 10 |
+    | vehicle_randomisation | None | {parameter: relative range r} varied per episode (see above) |
+    | observe_vehicle | False | append the episode's vehicle factors (needs vehicle_randomisation) |
     | render_mode | None | "rgb_array" or "human" |
 
     The arguments are ``fs_lap_env.sim.engine.LapConfig``'s fields, validated before any QSS
@@ -205,7 +220,8 @@ class FSLapEnv(gym.Env):
     ## Version History
 
     * v0: initial version; track distributions (pools, ``track="generated"``) added without
-      changing the observation or any one-track trajectory.
+      changing the observation or any one-track trajectory; vehicle randomisation
+      (``vehicle_randomisation``, opt-in ``observe_vehicle``) added without changing either.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -234,6 +250,8 @@ class FSLapEnv(gym.Env):
             action_gain: float = 1.0,
             slide_loss: float = SLIDE_LOSS,
             qss_resolution_m: float = 0.05,
+            vehicle_randomisation: dict[str, float] | None = None,
+            observe_vehicle: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
@@ -269,6 +287,7 @@ class FSLapEnv(gym.Env):
         super().reset(seed=seed)
         e = self.engine
         self._states[0] = e.start_state(self.np_random, options)
+        e.sync_vehicles(self._states, (0,))
         self._entry = e.entry_of(self._states[0])
         e.observe(self._states, self._obs)
         self._episode = {"trace_s": [self._states[0, lay.ST_START]], "trace_v": [self._states[0, lay.ST_V]],
@@ -284,6 +303,8 @@ class FSLapEnv(gym.Env):
         info = self._info(self._states[0].tolist(), self._outs[0].tolist(), done=False)
         info["qss_lap_time_s"] = self._entry.qss.lap_time_s
         info["track"] = self._entry.name
+        if e.randomised:
+            info["vehicle_factors"] = e.vehicle_factors(self._states[0])
         self._needs_reset = False
         self._kernel, self._kernel_args = e.step_call(self._states, self._action, self._outs, self._rewards,
                                                       self._obs, self._term, self._trunc)
@@ -416,6 +437,8 @@ class FSLapDiscreteEnv(FSLapEnv):
             action_gain: float = 1.0,
             slide_loss: float = SLIDE_LOSS,
             qss_resolution_m: float = 0.05,
+            vehicle_randomisation: dict[str, float] | None = None,
+            observe_vehicle: bool = False,
             **unknown: Any
             ):
         arguments = locals()

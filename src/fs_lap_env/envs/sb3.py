@@ -55,6 +55,8 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
             action_gain: float = 1.0,
             slide_loss: float = SLIDE_LOSS,
             qss_resolution_m: float = 0.05,
+            vehicle_randomisation: dict[str, float] | None = None,
+            observe_vehicle: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))

@@ -72,6 +72,8 @@ class FSLapVectorEnv(VectorEnv):
             action_gain: float = 1.0,
             slide_loss: float = SLIDE_LOSS,
             qss_resolution_m: float = 0.05,
+            vehicle_randomisation: dict[str, float] | None = None,
+            observe_vehicle: bool = False,
             **unknown: Any
             ):
         if render_mode is not None:

@@ -41,6 +41,16 @@ from fs_lap_env.models._yaml import safe_load as yaml_safe_load
 
 MAX_GEARS = 12
 
+#: The parameters a task may randomise per episode (``FSLap`` ``vehicle_randomisation``), each a
+#: relative factor on these fields (the mass also scales the corner mass when one is given).
+RANDOMISABLE: dict[str, tuple[str, ...]] = {
+    "mass": ("mass_kg", "corner_mass_kg"),
+    "cl_a": ("cl_a_m2",),
+    "cd_a": ("cd_a_m2",),
+    "mu": ("mu",),
+    "torque": ("engine_torque_nm",),
+}
+
 # Layout of the packed parameter vector shared by every compiled kernel.
 P_MASS = 0
 P_G = 1
@@ -213,6 +223,21 @@ class VehicleParams(BaseModel):
         """A copy with fields multiplied by factors, e.g. ``scaled(mass_kg=1.05)``."""
         update = {k: getattr(self, k) * f for k, f in factors.items()}
         return VehicleParams(**{**self.model_dump(), **update})
+
+    def varied(self, factors: dict[str, float]) -> "VehicleParams":
+        """A validated copy with the ``RANDOMISABLE`` parameters multiplied by ``factors``, e.g.
+        ``varied({"mass": 1.05, "mu": 0.97})`` (unknown names refused)."""
+        unknown = sorted(set(factors) - set(RANDOMISABLE))
+        if unknown:
+            raise InputError(f"vehicle variation: unknown parameter(s) {unknown} (allowed: "
+                             f"{', '.join(RANDOMISABLE)})")
+        update: dict[str, float] = {}
+        for name, f in factors.items():
+            for fld in RANDOMISABLE[name]:
+                value = getattr(self, fld)
+                if value is not None:
+                    update[fld] = value * f
+        return self.model_copy(update={**update, "name": self.name})
 
     def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False) -> "VehicleParams":
         """A validated copy with ``update`` applied (and a fresh ``packed`` vector)."""

@@ -114,7 +114,7 @@ PPO_SETTINGS: dict[str, tuple[Callable[[Any], bool], str]] = {
 }
 PPO_KEYS = set(PPO_SETTINGS)
 ZOO_KEYS = {"n_envs", "n_timesteps", "policy"}
-OUR_KEYS = ("env_kwargs", "eval_kwargs", "seed", "eval_freq", "checkpoint_freq", "init_model")
+OUR_KEYS = ("env_kwargs", "eval_kwargs", "seed", "eval_freq", "checkpoint_freq", "init_model", "init_log_std")
 
 
 def _type_hint(value: Any) -> str:
@@ -234,6 +234,7 @@ class AgentConfig:
     checkpoint_freq: int = 100_000
     raw: dict[str, Any] = field(default_factory=dict)
     init_model: str | None = None
+    init_log_std: float | None = None  # after init_model's weights: the policy's log σ set to this
 
     @property
     def eval_env_kwargs(self) -> dict[str, Any]:
@@ -382,6 +383,10 @@ def load_agent_config(path: str | Path, overrides: dict[str, Any] | None = None)
                "the path of a saved model .zip (relative to the working folder)")
         if not Path(init_model).is_file():
             raise InputError(f"{ours_where}: field 'init_model': {init_model}: no such model file")
+    init_log_std = ours.get("init_log_std")
+    if init_log_std is not None:
+        _check(ours_where, "init_log_std", init_log_std, _number(init_log_std) and -20 <= init_log_std <= 2,
+               "a number −20…2 (the policy's log σ after init_model's weights are loaded)")
     env_kwargs = validate_env_kwargs(ours.get("env_kwargs"), f"{ours_where}: env_kwargs", env_id)
     env_kwargs.update(overrides or {})
     eval_kwargs = ours.get("eval_kwargs")
@@ -391,6 +396,7 @@ def load_agent_config(path: str | Path, overrides: dict[str, Any] | None = None)
         path=path, env_id=env_id, n_envs=n_envs, n_timesteps=int(n_timesteps), policy=policy,
         ppo_kwargs=hp, env_kwargs=env_kwargs, eval_kwargs=dict(eval_kwargs or {}),
         seed=seed, eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, raw=raw, init_model=init_model,
+        init_log_std=None if init_log_std is None else float(init_log_std),
     )
     # The evaluation env is the training env with eval_kwargs applied: the same contract.
     validate_env_kwargs(config.eval_env_kwargs, f"{ours_where}: eval_kwargs", env_id)
@@ -546,12 +552,18 @@ def train(config: AgentConfig, run_dir: str | Path, resume: bool = False, total_
         except (TypeError, ValueError, AssertionError, KeyError) as exc:  # what validation cannot see
             raise InputError(f"{config.path}: PPO refused the settings "
                              f"({type(exc).__name__}: {exc})") from None
+        if config.init_log_std is not None and not config.init_model:
+            raise InputError(f"{config.path}: init_log_std needs init_model (or --init-model); a new "
+                             "policy takes policy_kwargs.log_std_init")
         if config.init_model:
             try:  # fine-tuning: the policy's weights from another run, this config's PPO settings
                 model.set_parameters(config.init_model, exact_match=True, device="cpu")
             except Exception as exc:  # noqa: BLE001 - a foreign model: one line
                 raise InputError(f"{config.init_model}: cannot start from this model "
                                  f"({type(exc).__name__}: {exc})") from None
+            if config.init_log_std is not None:  # a quieter (or louder) start than the loaded policy's
+                with torch.no_grad():
+                    model.policy.log_std.fill_(config.init_log_std)
     best_return = max((h["return"] for h in history if h["finished"] and not h["crashed"]), default=-math.inf)
     t_start = time.perf_counter()
 

@@ -154,7 +154,7 @@ def capped_reference_pedal(states, b, upper, cfg, look_cfg, piece_s, piece_kappa
 
 
 @njit(cache=True)
-def capped_reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, margin, upper,
+def capped_reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, car_p, env_s, env_v, margin, upper,
                             out_pedals):
     """``reference_pedals`` with the throttle capped at ``upper`` (pedal units, ≤ 1): each car's
     largest recoverable pedal in [−1, ``upper``] (``capped_reference_pedal``), so a cautious driver
@@ -163,13 +163,13 @@ def capped_reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env
     trial = np.empty((1, N_STATE))
     out = np.empty((1, N_OUT))
     for b in range(states.shape[0]):
-        out_pedals[b] = capped_reference_pedal(states, b, upper, cfg, cfg, piece_s, piece_kappa, piece_cap, p,
-                                               env_s, env_v, int(states[b, ST_G0]), int(states[b, ST_G1]),
-                                               margin, trial, out)
+        out_pedals[b] = capped_reference_pedal(states, b, upper, cfg, cfg, piece_s, piece_kappa, piece_cap,
+                                               car_p[b], env_s, env_v, int(states[b, ST_G0]),
+                                               int(states[b, ST_G1]), margin, trial, out)
 
 
 @njit(cache=True)
-def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, margin, out_pedals):
+def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, car_p, env_s, env_v, margin, out_pedals):
     """QSS-following pedal for each car: the largest pedal that keeps the car, over the
     whole step, under the braking envelope ``env_v`` (on ``env_s``; full brake to every cap
     ahead) and the caps, and from whose end full braking still gets through (``brake_recoverable``).
@@ -177,9 +177,10 @@ def reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env
     Bisection over the pedal on copies of the state, with the env's own ``advance_car``;
     ``env_s``/``env_v`` are packed like the QSS grid (each car reads its track's nodes
     [ST_G0, ST_G1)). ``margin`` (relative, e.g. 1e-4) keeps the end speed that far under the envelope, to
-    absorb the time-stepping error of braking. Writes pedals in [−1, 1] into ``out_pedals``.
+    absorb the time-stepping error of braking. ``car_p``: each car's packed vehicle (row b). Writes
+    pedals in [−1, 1] into ``out_pedals``.
     """
-    capped_reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, p, env_s, env_v, margin, 1.0,
+    capped_reference_pedals(states, cfg, piece_s, piece_kappa, piece_cap, car_p, env_s, env_v, margin, 1.0,
                             out_pedals)
 
 

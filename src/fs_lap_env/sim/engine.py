@@ -17,11 +17,11 @@ import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
-from fs_lap_env.errors import InputError
+from fs_lap_env.errors import InputError, format_pydantic_error
 from fs_lap_env.models.track import Track, load_track
 from fs_lap_env.models.track_gen import KINDS as TRACK_KINDS
 from fs_lap_env.models.track_gen import generate_track
-from fs_lap_env.models.vehicle import VehicleParams, decel_max, load_vehicle
+from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, load_vehicle
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.choice import KernelChoice
 from fs_lap_env.sim.controllers import capped_reference_pedals
@@ -34,6 +34,7 @@ from fs_lap_env.sim.summary import N_FLAGS, ROW_OVERSPEED_STEPS, SUMMARY_KEYS, s
 from fs_lap_env.solvers.qss_grid import QSSResult
 
 GENERATED = "generated"  # track="generated": a new FS-rule track from track_seeds at every reset
+_NO_FACTORS = np.zeros(0)  # the vehicle factors of a fixed car
 TRACK_SEED_MAX = 2**31  # generated-track seeds are 0 ≤ seed < 2³¹
 POOL_MAX = 100_000  # most tracks in a pool
 
@@ -49,6 +50,7 @@ LAPS_MAX = 100
 PREVIEW_MAX_M = 1000.0  # farthest preview distance [m] (bounds the work per step)
 PREVIEW_MAX_POINTS = 64
 TIME_LIMIT_FACTOR_MAX = 100.0
+VARIATION_MAX = 0.5  # largest relative range of a randomised vehicle parameter
 
 # The allowed values of every LapConfig field, as its errors state them.
 ALLOWED = {
@@ -78,6 +80,10 @@ ALLOWED = {
     "action_gain": "a number 1 ≤ gain ≤ 10",
     "slide_loss": "a number 0 ≤ loss ≤ 10 (× the excess)",
     "qss_resolution_m": "a number 0.001 ≤ resolution ≤ 10 m",
+    "vehicle_randomisation": (f"None or a mapping of parameter → relative range r, 0 ≤ r ≤ {VARIATION_MAX} "
+                              f"(each episode draws a factor in [1 − r, 1 + r]); parameters: "
+                              f"{', '.join(RANDOMISABLE)}"),
+    "observe_vehicle": "True or False (True needs vehicle_randomisation)",
 }
 
 _Number = Annotated[float, Field(allow_inf_nan=False)]
@@ -119,6 +125,8 @@ class LapConfig(BaseModel):
     qss_resolution_m: _Number = Field(0.05, ge=0.001, le=10.0)
     track_seeds: tuple[int, int] = (0, 100_000)
     track_kind: Literal["autocross", "endurance", "mixed"] = "autocross"
+    vehicle_randomisation: dict[str, _Number] | None = None
+    observe_vehicle: bool = False
 
     _track: Track | None = PrivateAttr(None)
     _tracks: list = PrivateAttr(default_factory=list)
@@ -154,6 +162,8 @@ class LapConfig(BaseModel):
             if key in ("preview_m", "random_start_speed", "track_seeds", "track") \
                     and isinstance(value, (list, np.ndarray)):
                 value = tuple(v.item() if isinstance(v, np.generic) else v for v in value)
+            if key == "vehicle_randomisation" and isinstance(value, dict):
+                value = {k: v.item() if isinstance(v, np.generic) else v for k, v in value.items()}
             out[key] = value
         return out
 
@@ -192,7 +202,37 @@ class LapConfig(BaseModel):
         self._tracks = tracks
         self._track = tracks[0] if tracks else None
         self._vehicle = load_vehicle(self.vehicle)
+        self._check_randomisation(self._vehicle)
         return self
+
+    def _check_randomisation(self, vehicle: VehicleParams) -> None:
+        ranges = self.vehicle_randomisation
+        if self.observe_vehicle and not ranges:
+            raise ValueError("FSLap argument 'observe_vehicle': True needs vehicle_randomisation (there is "
+                             "nothing to observe on a fixed car)")
+        if ranges is None:
+            return
+        unknown = sorted(set(ranges) - set(RANDOMISABLE))
+        bad = [f"{k}={r!r}" for k, r in ranges.items() if k in RANDOMISABLE and not 0.0 <= r <= VARIATION_MAX]
+        if unknown or bad or not ranges:
+            what = (f"unknown parameter(s) {unknown}" if unknown
+                    else f"range {', '.join(bad)}" if bad else "empty")
+            raise ValueError(f"FSLap argument 'vehicle_randomisation': {what} is not allowed "
+                             f"({ALLOWED['vehicle_randomisation']})")
+        for sign in (-1.0, 1.0):  # every field is monotone in its factor: the extremes bound all variants
+            try:
+                vehicle.varied({k: 1.0 + sign * r for k, r in ranges.items()})
+            except ValidationError as exc:
+                side = "+" if sign > 0 else "−"
+                raise ValueError(f"FSLap argument 'vehicle_randomisation': {ranges!r} takes vehicle "
+                                 f"{vehicle.name} outside its physical ranges at factors 1 {side} r "
+                                 f"({format_pydantic_error(exc, vehicle.name)})") from None
+
+    @property
+    def randomised(self) -> tuple[tuple[str, float], ...]:
+        """The randomised vehicle parameters and their relative ranges, in ``RANDOMISABLE`` order."""
+        ranges = self.vehicle_randomisation or {}
+        return tuple((k, float(ranges[k])) for k in RANDOMISABLE if k in ranges)
 
     @property
     def generated(self) -> bool:
@@ -267,6 +307,10 @@ class LapEngine:
         self.preview_m = np.asarray(config.preview_m, dtype=float)
         self.v_scale = float(self.vehicle.top_speed())
         tables = dict(preview_m=self.preview_m, v_scale=self.v_scale)  # the observation's preview tables
+        # vehicle randomisation: each episode's car is a variant, its track entry solved for it
+        self.randomised = config.randomised
+        self.n_vehicle_obs = len(self.randomised) if config.observe_vehicle else 0
+        self._car_tables: list[tuple[np.ndarray, np.ndarray]] = []  # (attached states, their car_p)
         if self.generated:
             first = self._generated_entry(config.track_seeds[0])
             self.pool: list[TrackEntry] = []
@@ -274,7 +318,8 @@ class LapEngine:
             self.layout.permanent.clear()  # generated entries are dropped once no car drives on them
         else:
             self.pool = [self._entry(t) for t in config.loaded_tracks()]
-            self.layout = PackedTracks(self.pool, **tables)
+            # (randomised: the cars' variant entries come and go beside the pool's)
+            self.layout = PackedTracks(self.pool, spare=bool(self.randomised), **tables)
             first = self.pool[0]
         self.track: Track = first.track
         self.start = config.start or self.track.default_start
@@ -302,7 +347,6 @@ class LapEngine:
         cfg[lay.CF_QSS_LAP] = self.qss_later.lap_time_s
         cfg[lay.CF_QSS_FIRST] = self.qss.lap_time_s
         cfg[lay.CF_PROGRESS_RATE] = self.qss_total_s / (config.laps * tr.length_m)
-        cfg[lay.CF_SPIN_DECEL] = float(decel_max(0.0, 0.0, self.p))
         cfg[lay.CF_VSCALE] = self.v_scale
         cfg[lay.CF_W_OVER] = config.overspeed_weight
         cfg[lay.CF_CRASH] = config.crash_penalty_s
@@ -313,10 +357,11 @@ class LapEngine:
         cfg[lay.CF_GAIN] = config.action_gain
         cfg[lay.CF_TIME_LIMIT] = self.time_limit_s
         cfg[lay.CF_SLIDE] = config.slide_loss
+        cfg[lay.CF_VEHICLE_OBS] = self.n_vehicle_obs
         cfg.flags.writeable = False
         self.cfg = cfg
         self.obs_dim = lay.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \
-            + int(config.privileged_qss)
+            + int(config.privileged_qss) + self.n_vehicle_obs
         self.section_names = first.section_names
         self.piece_section = first.piece_section
         self.piece_cap_list = first.piece_cap_list
@@ -346,12 +391,39 @@ class LapEngine:
         return None if self.generated else len(self.pool)
 
     def attach(self, states: np.ndarray) -> None:
-        """Register a front end's car rows (shifted by the packed layout when it compacts)."""
+        """Register a front end's car rows (shifted by the packed layout when it compacts) and give
+        them a vehicle table (``car_table``)."""
         self.layout.attach(states)
+        if not any(st is states for st, _ in self._car_tables):
+            self._car_tables.append((states, np.tile(self.p, (states.shape[0], 1))))
 
-    def _pick_entry(self, rng: np.random.Generator, options: dict) -> int:
-        """The packed-layout index of the track of a new episode (draws from ``rng`` only when
-        there is a choice, so a one-track task consumes the generator as before)."""
+    def car_table(self, states: np.ndarray) -> np.ndarray:
+        """The packed vehicle of each car row of ``states`` (``layout``'s note on ``car_p``): the
+        attached array's own table (kept in step by ``sync_vehicles``), else one built from the rows'
+        track entries."""
+        for st, table in self._car_tables:
+            if st is states:
+                return table
+        table = np.tile(self.p, (states.shape[0], 1))
+        if self.randomised:
+            for i, row in enumerate(states):
+                table[i] = self.entry_of(row).vehicle.packed
+        return table
+
+    def sync_vehicles(self, states: np.ndarray, idx: Sequence[int] | np.ndarray) -> None:
+        """After new episodes in rows ``idx`` of an attached ``states``: their vehicle rows follow their
+        entries' cars (a no-op for a fixed car)."""
+        if not self.randomised:
+            return
+        table = self.car_table(states)
+        for i in idx:
+            table[i] = self.entry_of(states[i]).vehicle.packed
+
+    def _pick_entry(self, rng: np.random.Generator, options: dict) -> tuple[int, np.ndarray]:
+        """The packed-layout index of a new episode's entry and its vehicle factors' observed values
+        (``layout.ST_VEHICLE0`` …; empty without randomisation). Draws from ``rng`` only where there is
+        a choice (the track, then each randomised factor), so a one-track task with a fixed car
+        consumes the generator as before."""
         c = self.config
         if self.generated:
             if "track_index" in options:
@@ -363,19 +435,46 @@ class LapEngine:
                     raise InputError(f"reset options: track_seed = {seed!r} must be an integer ≥ 0")
             else:
                 seed = int(rng.integers(c.track_seeds[0], c.track_seeds[1]))
-            return self.layout.add(self._generated_entry(int(seed)))
-        if "track_seed" in options:
-            raise InputError("reset options: track_seed needs track='generated'; with a pool give "
-                             "track_index")
-        if "track_index" in options:
-            k = options["track_index"]
-            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(self.pool):
-                raise InputError(f"reset options: track_index = {k!r} is outside the pool "
-                                 f"0…{len(self.pool) - 1}")
-            return int(k)
-        if len(self.pool) == 1:
-            return 0
-        return int(rng.integers(0, len(self.pool)))
+            kind = generated_kind(int(seed), c.track_kind)
+            key, make = ("generated", int(seed), kind), (lambda: generate_track(int(seed), kind))
+        else:
+            if "track_seed" in options:
+                raise InputError("reset options: track_seed needs track='generated'; with a pool give "
+                                 "track_index")
+            if "track_index" in options:
+                k = options["track_index"]
+                if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(self.pool):
+                    raise InputError(f"reset options: track_index = {k!r} is outside the pool "
+                                     f"0…{len(self.pool) - 1}")
+                k = int(k)
+            else:
+                k = 0 if len(self.pool) == 1 else int(rng.integers(0, len(self.pool)))
+            if not self.randomised:
+                return k, _NO_FACTORS
+            pool_entry = self.pool[k]
+            key, make = pool_entry.key[0], (lambda: pool_entry.track)
+        vehicle, observed = self.vehicle, _NO_FACTORS
+        if self.randomised:
+            vehicle, observed = self.draw_vehicle(rng)
+        entry = prepare_track(key, make, vehicle, c.start, c.qss_resolution_m, c.laps)
+        return self.layout.add(entry), observed
+
+    def draw_vehicle(self, rng: np.random.Generator) -> tuple[VehicleParams, np.ndarray]:
+        """A variant of the car for one episode: each randomised parameter times a factor drawn
+        uniformly in [1 − r, 1 + r], in ``RANDOMISABLE`` order; and the factors as observed,
+        (factor − 1) / r in [−1, 1] (0 where r = 0)."""
+        factors: dict[str, float] = {}
+        observed = np.zeros(len(self.randomised))
+        for j, (name, r) in enumerate(self.randomised):
+            u = uniform(rng, -1.0, 1.0)
+            factors[name] = 1.0 + r * u
+            observed[j] = u if r > 0.0 else 0.0
+        return self.vehicle.varied(factors), observed
+
+    def vehicle_factors(self, state: Sequence[float]) -> dict[str, float]:
+        """The factor on each randomised parameter of a car row's episode (empty: a fixed car)."""
+        return {name: 1.0 + r * float(state[lay.ST_VEHICLE0 + j])
+                for j, (name, r) in enumerate(self.randomised)}
 
     def entry_of(self, state: Sequence[float]) -> TrackEntry:
         """The prepared track a car row drives on."""
@@ -424,6 +523,9 @@ class LapEngine:
             low, high = np.append(low, 0.0), np.append(high, 1.0)
         if self.config.privileged_qss:
             low, high = np.append(low, 0.0), np.append(high, 2.0)
+        if self.n_vehicle_obs:
+            low = np.append(low, np.full(self.n_vehicle_obs, -1.0))
+            high = np.append(high, np.full(self.n_vehicle_obs, 1.0))
         return low.astype(np.float32), high.astype(np.float32)
 
     # -- episode starts -----------------------------------------------------
@@ -435,7 +537,7 @@ class LapEngine:
         if unknown:
             raise InputError(f"reset options: unknown key(s) {sorted(unknown)}; allowed: s_m, v_m_s, "
                              "track_index (a pool), track_seed (generated)")
-        k = self._pick_entry(rng, options)
+        k, observed = self._pick_entry(rng, options)
         entry = self.layout.entries[k]
         track, qss = entry.track, entry.qss
         start = self.config.start or track.default_start
@@ -473,6 +575,7 @@ class LapEngine:
         # the finish of a run whose last lap is a flying one is also the start of the next lap
         flying = track.closed and (start == "flying" or self.config.laps > 1)
         st[lay.ST_FINISH_LIMIT] = float(np.interp(s0, entry.qss_s, entry.brake_env_v)) if flying else math.inf
+        st[lay.ST_VEHICLE0:lay.ST_VEHICLE0 + len(observed)] = observed
         return st
 
     def start_states(self, rngs: Sequence[np.random.Generator], idx: np.ndarray, states: np.ndarray,
@@ -482,9 +585,10 @@ class LapEngine:
         track the look-ups of every car run in one compiled call (``sim.reset``); explicit starts
         (``options``, checked), pools and generated tracks take ``start_state``'s path per car."""
         idx = np.ascontiguousarray(idx, dtype=np.int64)
-        if options or self.generated or len(self.pool) != 1:
+        if options or self.generated or len(self.pool) != 1 or self.randomised:
             for i in idx:
                 states[i] = self.start_state(rngs[i], options)
+            self.sync_vehicles(states, idx)
             sub = np.ascontiguousarray(states[idx])
             sub_obs = np.zeros((len(idx), self.obs_dim), dtype=np.float32)
             self.observe(sub, sub_obs)
@@ -521,8 +625,9 @@ class LapEngine:
     def observe(self, states: np.ndarray, obs: np.ndarray) -> None:
         """Observations of the cars in ``states`` into ``obs`` (after a reset)."""
         t = self.layout
-        observe_cars_tabled(states, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.preview_m, self.p,
-                            t.qss_s, t.qss_v, t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs, t.pv_cand, obs)
+        observe_cars_tabled(states, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.preview_m,
+                            self.car_table(states), t.qss_s, t.qss_v, t.pv_piece, t.pv_bucket, t.pv_seg,
+                            t.pv_seg_obs, t.pv_cand, obs)
 
     def step(self, states: np.ndarray, actions: np.ndarray, outs: np.ndarray, rewards: np.ndarray,
              obs: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
@@ -537,10 +642,10 @@ class LapEngine:
         kernel = self._kernel_choice if n >= PARALLEL_MIN_CARS else step_cars
         cols = spare_cols if info_cols is None else info_cols
         t = self.layout
-        ended = kernel(states, actions, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.p,
-                       t.qss_s, t.qss_t, t.qss_v, t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket,
-                       t.pv_seg, t.pv_seg_obs, t.pv_cand, outs, rewards, obs, terminated, truncated, work,
-                       cols)
+        ended = kernel(states, actions, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap,
+                       self.car_table(states), t.qss_s, t.qss_t, t.qss_v, t.piece_grid, self.preview_m,
+                       t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs, t.pv_cand, outs, rewards, obs,
+                       terminated, truncated, work, cols)
         if ended < 0:  # −1 − the index of the first NaN action
             raise InputError(f"FSLap action: pedal of car {-1 - ended} is NaN (allowed: a number in "
                              "[−1, 1]; ±inf and out-of-range values are clipped)")
@@ -554,7 +659,8 @@ class LapEngine:
         refuses NaN actions itself (the kernel then returns −1 − the NaN car's index)."""
         n = states.shape[0]
         work, cols = self._work(n)
-        args = (states, actions, *self.kernel_tables(), outs, rewards, obs, terminated, truncated, work, cols)
+        args = (states, actions, *self.kernel_tables(states), outs, rewards, obs, terminated, truncated, work,
+                cols)
         return self.step_kernel_for(args), args
 
     def step_kernel_for(self, args: tuple) -> Any:
@@ -566,12 +672,14 @@ class LapEngine:
             return self._kernel_choice
         return step_cars.compile(tuple(numba.typeof(a) for a in args))
 
-    def kernel_tables(self) -> tuple:
-        """The task's arrays the step kernels read, in their argument order (``cfg`` … ``pv_cand``):
-        the layout's current ones (a reset may replace them)."""
+    def kernel_tables(self, states: np.ndarray) -> tuple:
+        """The task's arrays the step kernels read for the cars ``states``, in their argument order
+        (``cfg`` … ``pv_cand``, with the cars' vehicle table): the layout's current ones (a reset may
+        replace them)."""
         t = self.layout
-        return (self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.p, t.qss_s, t.qss_t, t.qss_v,
-                t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs, t.pv_cand)
+        return (self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.car_table(states), t.qss_s, t.qss_t,
+                t.qss_v, t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs,
+                t.pv_cand)
 
     def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
@@ -591,7 +699,7 @@ class LapEngine:
         out = np.empty(states.shape[0])
         env_v = self.brake_env_v if envelope_v is None else envelope_v
         capped_reference_pedals(states, self.cfg, self.piece_s, self.piece_kappa, self.piece_cap,
-                                self.p, self.qss_s, env_v, margin, float(throttle_cap), out)
+                                self.car_table(states), self.qss_s, env_v, margin, float(throttle_cap), out)
         return out
 
 
@@ -643,7 +751,7 @@ def lap_summaries(engine: LapEngine, states: np.ndarray, outs: np.ndarray, ended
     values are), the summary where ``ended`` is True and zero (False) elsewhere (a vector env's
     ``info["lap"]``; one compiled pass, ``sim.summary``; numbers equal to ``lap_summary``'s, tested)."""
     rows = np.zeros((len(SUMMARY_KEYS), states.shape[0]))
-    if engine.generated or len(engine.pool) != 1:  # each car's own track's reference
+    if engine.generated or len(engine.pool) != 1 or engine.randomised:  # each car's own entry's reference
         qss_total = np.zeros(states.shape[0])
         for i in np.flatnonzero(ended):
             qss_total[i] = engine.entry_of(states[i]).qss_total_s(engine.config.laps)

@@ -26,12 +26,11 @@ import math
 
 from numba import njit
 
-from fs_lap_env.models.vehicle import P_MASS, pedal_accel, resistance_force
+from fs_lap_env.models.vehicle import P_MASS, decel_max, pedal_accel, resistance_force
 from fs_lap_env.sim.layout import (
     CF_DT,
     CF_NSUB,
     CF_SLIDE,
-    CF_SPIN_DECEL,
     CF_TERMINATE,
     CF_TOL,
     OUT_CRASHED,
@@ -178,9 +177,10 @@ def slide_time_s(v, cap, loss, ds, decel):
 
 
 @njit(cache=True, inline="always")
-def move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, outs):
+def move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs):
     """Rest of one sub-step of length h of car ``b``, given a0 = a(v) and the midpoint
-    acceleration ``a`` (held over the sub-step): move, finish line, overspeed, slide.
+    acceleration ``a`` (held over the sub-step): move, finish line, overspeed, slide (paid at the
+    car ``p``'s full braking at rest).
 
     The car's state lives in row ``b`` of ``states`` and its step totals in row ``b`` of
     ``outs`` (cleared by ``begin_step``). Rows are indexed, not sliced, so the parallel
@@ -249,7 +249,7 @@ def move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, outs):
     while i < p1 - 1 and pos >= piece_s[i + 1]:
         i += 1
     if v > piece_cap[i]:  # the tyres slide
-        outs[b, OUT_DT] += slide_time_s(v, piece_cap[i], cfg[CF_SLIDE], ds, cfg[CF_SPIN_DECEL])
+        outs[b, OUT_DT] += slide_time_s(v, piece_cap[i], cfg[CF_SLIDE], ds, decel_max(0.0, 0.0, p))
         v = slide_speed(v, piece_cap[i], cfg[CF_SLIDE])
     states[b, ST_POS] = pos
     states[b, ST_V] = v
@@ -291,6 +291,6 @@ def advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs)
             a0 = accel(states, b, pedal, states[b, ST_V], piece_kappa, p)
             a = midpoint_accel(states, b, pedal, h, a0, piece_kappa, p)
             v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
-            move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, outs)
+            move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs)
             add_traction_energy(states, b, v0, a0, a, h, states[b, ST_TRAV] - trav0, p)  # SPEC §8
     states[b, ST_T] += outs[b, OUT_DT]

@@ -7,6 +7,9 @@ from here and from nothing above it, so they never import each other in a circle
 * A step's per-car outputs are one row of ``outs`` (``N_OUT`` columns ``OUT_*``), among them
   the named reward parts ``OUT_R_*`` whose sum is the reward.
 * The task's scalar settings are the vector ``cfg`` (``N_CFG`` slots ``CF_*``).
+* The vehicle is a table ``car_p`` of packed parameters (``models.vehicle.P_*``), one row per car
+  (the batched kernels read row b for car b; every row is the same car unless the task randomises
+  the vehicle, when a car's row is its episode's variant and its track entry was solved for it).
 * ``info_cols`` (``N_INFO`` rows ``INFO_*``, one column per car) is what the kernel writes for a
   vector env's ``info``: position, speed, clock and the reward parts.
 
@@ -58,7 +61,12 @@ ST_PROGRESS_RATE = 25  # progress_reward="distance": QSS time of the run / its d
 # SPEC §8: this episode's traction energy at the wheel [J], Σ F·Δs over the sub-steps
 # (``kernel.add_traction_energy``); 0 while braking or coasting.
 ST_ENERGY = 26
-N_STATE = 27
+# Vehicle randomisation (``vehicle_randomisation``): the episode's factor on each randomised
+# parameter, observed as (factor − 1) / range in [−1, 1], in ``RANDOMISABLE`` order; the first
+# cfg[CF_VEHICLE_OBS] of these columns are the observation's last values (``observe_vehicle``).
+ST_VEHICLE0 = 27
+N_VEHICLE_COLS = 5  # one per models.vehicle.RANDOMISABLE parameter
+N_STATE = ST_VEHICLE0 + N_VEHICLE_COLS
 
 # Per-step outputs.
 OUT_EXCESS = 0  # largest speed above the cap over the step's path [m/s]
@@ -108,7 +116,7 @@ CF_TIME_LIMIT = 15  # episode clock limit [s] (truncation)
 CF_SLIDE = 16  # slide loss: a slide ends this × the excess below the cap
 CF_QSS_FIRST = 17  # QSS time of the first lap [s] (the standing lap of a standing run)
 CF_PROGRESS_RATE = 18  # progress_reward="distance": QSS time of the run / its distance [s/m]
-CF_SPIN_DECEL = 19  # full braking at rest [m/s²]: the rate a spin's speed loss is paid at (kernel)
+CF_VEHICLE_OBS = 19  # observed vehicle factors (0 unless observe_vehicle): columns ST_VEHICLE0 …
 N_CFG = 20
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)

@@ -1,7 +1,7 @@
 """Compiled observation of a car: speed, cap, margin, braking need, gear, preview, options.
 
 Layout: [v, cap here, margin 10 (cap − v)/cap, braking need, gear, preview caps…,
-(lap fraction), (QSS v)], speeds divided by cfg[CF_VSCALE].
+(lap fraction), (QSS v), (vehicle factors)], speeds divided by cfg[CF_VSCALE].
 
 ``observe_car`` walks the pieces ahead (the definition); ``observe_car_tabled`` (the step
 kernels') reads the same preview and braking need from the track's preview table
@@ -20,6 +20,7 @@ from fs_lap_env.sim.layout import (
     CAP_CLIP,
     CF_LAPFRAC,
     CF_PRIV,
+    CF_VEHICLE_OBS,
     CF_VSCALE,
     MARGIN_GAIN,
     N_BASE_OBS,
@@ -33,6 +34,7 @@ from fs_lap_env.sim.layout import (
     ST_PIECE,
     ST_POS,
     ST_V,
+    ST_VEHICLE0,
     fold_cap_into_preview,
     interp_grid_range,
     lap_index,
@@ -171,6 +173,9 @@ def _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qs
         off = 0 if lap_index(states, b, cfg) == 0 else qss_s.shape[0]
         g0, g1 = int(states[b, ST_G0]), int(states[b, ST_G1])  # the car's track's grid
         obs[b, m] = interp_grid_range(pos, qss_s, qss_v, g0, g1, off) / vs
+        m += 1
+    for k in range(int(cfg[CF_VEHICLE_OBS])):  # the episode's vehicle factors (observe_vehicle)
+        obs[b, m + k] = states[b, ST_VEHICLE0 + k]
 
 
 @njit(cache=True, inline="always")
@@ -212,16 +217,16 @@ def _preview_periodic(pos, v, i, inv_brake, length, p0, p1, piece_s, piece_cap, 
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def observe_cars(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs):
-    """Observations of every car (after a reset)."""
+def observe_cars(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p, qss_s, qss_v, obs):
+    """Observations of every car (after a reset); ``car_p`` holds each car's packed vehicle (row b)."""
     for b in range(states.shape[0]):
-        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, obs)
+        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s, qss_v, obs)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def observe_cars_tabled(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v, pv_piece,
-                        pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs):
+def observe_cars_tabled(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p, qss_s, qss_v,
+                        pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs):
     """``observe_cars`` through the preview tables (the same observations, as the step kernels)."""
     for b in range(states.shape[0]):
-        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v,
-                           pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
+        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s,
+                           qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)

@@ -50,6 +50,7 @@ class TrackEntry:
     qss_t: np.ndarray  # QSS time [s]: the first lap's table, then the later laps' (2 × nodes)
     qss_v: np.ndarray  # QSS speed [m/s], the same two tables
     brake_env_v: np.ndarray  # braking envelope [m/s] (the lower of the two laps')
+    vehicle: VehicleParams | None = None  # the car the QSS was solved for (a variant, when randomised)
     section_names: list[str] = field(default_factory=list)
     piece_section: list[int] = field(default_factory=list)
     piece_cap_list: list[float] = field(default_factory=list)
@@ -148,6 +149,7 @@ def prepare_track(key: tuple, make_track: Callable[[], Track], vehicle: VehicleP
         # a multi-lap run must also brake, before the line, for the corners after it
         brake_env_v=np.ascontiguousarray(np.minimum(qss.v_brake_envelope_m_s, later.v_brake_envelope_m_s),
                                          dtype=float),
+        vehicle=vehicle,
         section_names=[sec.name for sec in track.sections],
         piece_section=np.asarray(track.piece_section).tolist(),
         piece_cap_list=np.asarray(qss.piece_caps_m_s, dtype=float).tolist(),

@@ -21,7 +21,7 @@ from fs_lap_env.sim.observe import observe_car_tabled
 
 
 @njit(cache=True, inline="always")
-def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
                piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards, obs,
                work, terminated, truncated, info_cols):
     """Step cars b0…b1−1: pedal, sub-steps, reward parts, stall, episode flags, observe.
@@ -31,6 +31,7 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p,
     sub-steps form one long dependency chain (divisions in the envelope), and the CPU
     overlaps the independent chains of neighbouring cars only when their code follows
     closely. Each car still computes exactly what ``kernel.advance_car`` computes (tested).
+    ``car_p`` holds one packed vehicle per car (row b: car b's; ``layout``'s note).
     """
     h = cfg[CF_DT] / int(cfg[CF_NSUB])
     for b in range(b0, b1):
@@ -38,22 +39,24 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, p,
     for _k in range(int(cfg[CF_NSUB])):
         for b in range(b0, b1):
             if moving(outs, b):
-                work[b, 0] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V], piece_kappa, p)
+                work[b, 0] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V], piece_kappa,
+                                   car_p[b])
         for b in range(b0, b1):
             if moving(outs, b):
                 work[b, 1] = midpoint_accel(states, b, clip_pedal(cfg, actions[b]), h, work[b, 0],
-                                            piece_kappa, p)
+                                            piece_kappa, car_p[b])
         for b in range(b0, b1):
             if moving(outs, b):
                 v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
-                move_substep(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_cap, outs)
+                move_substep(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_cap, car_p[b], outs)
                 # SPEC §8 traction energy of the sub-step into ST_ENERGY
-                add_traction_energy(states, b, v0, work[b, 0], work[b, 1], h, states[b, ST_TRAV] - trav0, p)
+                add_traction_energy(states, b, v0, work[b, 0], work[b, 1], h, states[b, ST_TRAV] - trav0,
+                                    car_p[b])
     for b in range(b0, b1):
         end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
                  info_cols)
     for b in range(b0, b1):
-        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, qss_s, qss_v,
+        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s, qss_v,
                            pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
 
 
@@ -76,7 +79,7 @@ def first_nan(actions):
 
 
 @njit(**_KERNEL)
-def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
               piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards, obs,
               terminated, truncated, work, info_cols):
     """Advance every car one step; fill outputs (reward parts included), rewards [s], episode
@@ -92,7 +95,7 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, q
     bad = first_nan(actions)
     if bad >= 0:
         return -1 - bad
-    step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s,
+    step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s,
                qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs,
                rewards, obs, work, terminated, truncated, info_cols)
     return count_ended(terminated, truncated)
@@ -105,7 +108,7 @@ PARALLEL_BLOCK = 64  # cars per block of the parallel kernel
 
 
 @njit(parallel=True, **_KERNEL)
-def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p, qss_s, qss_t, qss_v,
+def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
                        piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards,
                        obs, terminated, truncated, work, info_cols):
     """``step_cars`` with the cars spread over the CPU cores, in blocks of ``PARALLEL_BLOCK`` cars."""
@@ -116,6 +119,6 @@ def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, p,
     for blk in prange((n + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         b0 = blk * PARALLEL_BLOCK
         step_range(b0, min(b0 + PARALLEL_BLOCK, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
-                   p, qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs,
+                   car_p, qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs,
                    pv_cand, outs, rewards, obs, work, terminated, truncated, info_cols)
     return count_ended(terminated, truncated)
