@@ -67,7 +67,8 @@ ENGINES: dict[str, LapEngine] = {}
 def engine_for(name: str) -> LapEngine:
     if name not in ENGINES:
         track = SHORT_TRACK if name == "short" else name
-        ENGINES[name] = LapEngine(LapConfig(track=track, observe_lap_fraction=True, privileged_qss=True))
+        ENGINES[name] = LapEngine(LapConfig(track=track, observe_lap_fraction=True, privileged_qss=True,
+                                            braking_lookahead=True))
     return ENGINES[name]
 
 

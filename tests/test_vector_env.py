@@ -237,7 +237,8 @@ def test_record_episode_statistics_matches_the_episode():
     {"track": "acceleration", "random_start": True, "vehicle": "ojaswat2020_consistent"},
     {"track": SMALL_TRACK, "random_start": True, "observe_vehicle": True,
      "vehicle_randomisation": {"mass": 0.15, "cl_a": 0.2, "cd_a": 0.2, "mu": 0.1, "torque": 0.2}},
-], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised"])
+    {"track": SMALL_TRACK, "random_start": True, "braking_lookahead": True},
+], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised", "small-v1"])
 def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
     seed, steps = 100, 450
     vec = FSLapVectorEnv(num_envs=N, **kwargs)

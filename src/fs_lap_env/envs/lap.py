@@ -61,7 +61,8 @@ class FSLapEnv(gym.Env):
     ## Observation Space
 
     `Box(float32)` of 5 + len(preview_m) (+1 with ``observe_lap_fraction``, +1 with
-    ``privileged_qss``, + one per randomised vehicle parameter with ``observe_vehicle``); speeds are
+    ``privileged_qss``, + one per randomised vehicle parameter with ``observe_vehicle``, +1 with
+    ``braking_lookahead``); speeds are
     divided by the (base) car's top speed v_top:
 
     | Num | Observation | Min | Max |
@@ -75,6 +76,7 @@ class FSLapEnv(gym.Env):
     | opt | lap fraction s / L (``observe_lap_fraction``) | 0 | 1 |
     | opt | QSS speed here / v_top (``privileged_qss``, off by default) | 0 | 2 |
     | opt | each randomised factor f as (f − 1) / r (``observe_vehicle``; ``RANDOMISABLE`` order) | −1 | 1 |
+    | opt | braking need one step ahead: as 3 with d − v·dt for d (``braking_lookahead``) | 0 | 3 |
 
     The preview takes the minimum over each interval, so a short corner cannot fall between
     two preview points. Nothing is track-specific by default, so a policy can be tried on a
@@ -205,6 +207,7 @@ class FSLapEnv(gym.Env):
     | qss_resolution_m | 0.05 | QSS grid spacing [m], 0.001 … 10 |
     | vehicle_randomisation | None | {parameter: relative range r} varied per episode (see above) |
     | observe_vehicle | False | append the episode's vehicle factors (needs vehicle_randomisation) |
+    | braking_lookahead | False | append the braking need one control step ahead |
     | render_mode | None | "rgb_array" or "human" |
 
     The arguments are ``fs_lap_env.sim.engine.LapConfig``'s fields, validated before any QSS
@@ -222,6 +225,12 @@ class FSLapEnv(gym.Env):
     * v0: initial version; track distributions (pools, ``track="generated"``) added without
       changing the observation or any one-track trajectory; vehicle randomisation
       (``vehicle_randomisation``, opt-in ``observe_vehicle``) added without changing either.
+      ``braking_lookahead`` (opt-in, like ``privileged_qss``: the default observation is unchanged,
+      so the id stays v0) appends the braking need one control step ahead (the need with the
+      distance to each slower piece shortened by v·dt; 3 when one starts within that step). The
+      braking need alone stays small until too late for a corner only a little slower than the car
+      (a braking distance under one step), where generalists overshot caps by 2–4 %; this tells the
+      policy one step early. Dynamics and reward unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -252,6 +261,7 @@ class FSLapEnv(gym.Env):
             qss_resolution_m: float = 0.05,
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
+            braking_lookahead: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
@@ -439,6 +449,7 @@ class FSLapDiscreteEnv(FSLapEnv):
             qss_resolution_m: float = 0.05,
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
+            braking_lookahead: bool = False,
             **unknown: Any
             ):
         arguments = locals()

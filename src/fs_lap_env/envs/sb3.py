@@ -57,6 +57,7 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
             qss_resolution_m: float = 0.05,
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
+            braking_lookahead: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))

@@ -74,6 +74,7 @@ class FSLapVectorEnv(VectorEnv):
             qss_resolution_m: float = 0.05,
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
+            braking_lookahead: bool = False,
             **unknown: Any
             ):
         if render_mode is not None:

@@ -1,7 +1,8 @@
 """Compiled observation of a car: speed, cap, margin, braking need, gear, preview, options.
 
 Layout: [v, cap here, margin 10 (cap − v)/cap, braking need, gear, preview caps…,
-(lap fraction), (QSS v), (vehicle factors)], speeds divided by cfg[CF_VSCALE].
+(lap fraction), (QSS v), (vehicle factors), (braking need one step ahead)], speeds divided by
+cfg[CF_VSCALE].
 
 ``observe_car`` walks the pieces ahead (the definition); ``observe_car_tabled`` (the step
 kernels') reads the same preview and braking need from the track's preview table
@@ -18,7 +19,9 @@ from numba import njit
 from fs_lap_env.models.vehicle import P_NGEARS, decel_max, gear_index
 from fs_lap_env.sim.layout import (
     CAP_CLIP,
+    CF_DT,
     CF_LAPFRAC,
+    CF_LOOKAHEAD,
     CF_PRIV,
     CF_VEHICLE_OBS,
     CF_VSCALE,
@@ -52,6 +55,51 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
     need = _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
+    if cfg[CF_LOOKAHEAD] > 0.5:
+        obs[b, obs.shape[1] - 1] = lookahead_need(states, b, v, i, inv_brake, v * cfg[CF_DT], piece_s,
+                                                  piece_cap, preview_m[preview_m.shape[0] - 1])
+
+
+@njit(cache=True, inline="always")
+def lookahead_need(states, b, v, i, inv_brake, look_m, piece_s, piece_cap, dmax):
+    """The braking need one control step ahead (``braking_lookahead``): max over the pieces ahead
+    (0 < d ≤ ``dmax``) slower than v of (v² − cap²) / (2 (d − ``look_m``) a⁻(v)), ``look_m`` = v·dt
+    the distance a step at the current speed covers; ``NEED_CLIP`` when such a piece starts within
+    that distance (braking must start now), clipped to it.
+
+    The braking need says how hard to brake if braking began here; a step later is where the
+    decision lands. For a corner only a little slower than the car (a braking distance shorter
+    than a step) the need stays small until the step that is already too late: this value rises
+    to 1 one step before that. At most one lap is walked (a piece's nearest occurrence holds its
+    largest need), so the work is bounded whatever the preview.
+    """
+    closed = states[b, ST_CLOSED] > 0.5  # the car's own track (packed layout)
+    length = states[b, ST_LENGTH]
+    p0 = int(states[b, ST_P0])
+    p1 = int(states[b, ST_P1])
+    pos = states[b, ST_POS]
+    need = 0.0
+    j = i
+    offset = 0.0
+    for _ in range(p1 - p0 + 1):
+        start_rel = piece_s[j] + offset - pos
+        if start_rel > dmax:
+            break
+        cap = piece_cap[j]
+        if start_rel > 0.0 and v > cap:
+            d = start_rel - look_m
+            if d <= 0.0:
+                return NEED_CLIP
+            nd = (v * v - cap * cap) * inv_brake / (2.0 * d)
+            if nd > need:
+                need = nd
+        j += 1
+        if j >= p1:
+            if not closed:
+                break
+            j = p0
+            offset += length
+    return min(need, NEED_CLIP)
 
 
 @njit(cache=True, inline="always")
@@ -98,6 +146,9 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
             if start_rel > 0.0 and v > cap and nd > need:
                 need = nd
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
+    if cfg[CF_LOOKAHEAD] > 0.5:
+        obs[b, obs.shape[1] - 1] = lookahead_need(states, b, v, i, inv_brake, v * cfg[CF_DT], piece_s,
+                                                  piece_cap, preview_m[preview_m.shape[0] - 1])
 
 
 @njit(cache=True, inline="always")
