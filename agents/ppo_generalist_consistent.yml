@@ -1,17 +1,17 @@
-# Generalist, phase 2 of 2 (docs/generalisation.md): a tolerance curriculum for safety. Starts from
-# the phase-1 policy (ppo_generalist_consistent_phase1.yml: penalised overspeed, pace) and trains with
-# overspeed termination at a 1 % tolerance (half the evaluation's 2 %: a margin), the default
-# overspeed weight 2 s per m/s (every excess below the tolerance costs) and the standard
-# slide, random starts, stall rule, a new generated track (training seeds 0…99 999) each reset.
-# Selection (scripts/select_generalist.py): over every checkpoint of every seed, the highest finish
-# rate on the 12 validation tracks 100 000…100 011, then the lowest mean ratio to QSS (never the
-# held-out suite). Reproduce one seed N:
-#   fs-lap train --config agents/ppo_generalist_consistent_phase1.yml --seed N --run-dir runs/gen_consistent_sN_p1
+# Generalist, phase 2 of 2 (docs/generalisation.md): safety. From phase 1's final model
+# (ppo_generalist_consistent_phase1.yml), overspeed terminates at a 1 % tolerance (half the evaluation's),
+# overspeed weight 2 s per m/s, standard slide, the same starts and braking_lookahead, 1 M steps,
+# checkpoints every 200 k. Selection (scripts/select_generalist.py): over every checkpoint of every
+# seed, the highest finish rate on the 12 validation tracks 100 000…100 011, then the lowest mean
+# ratio to QSS (never the held-out suite). Same content as
+# agents/ablations/ppo_generalist_v3_consistent.yml (the file the shipped runs were trained with).
+# Reproduce one seed N:
+#   fs-lap train --config agents/ppo_generalist_consistent_phase1.yml --seed N --run-dir runs/v3_consistent_sN_p1
 #   fs-lap train --config agents/ppo_generalist_consistent.yml --seed N \
-#       --init-model runs/gen_consistent_sN_p1/final_model.zip --run-dir runs/gen_consistent_sN
+#       --init-model runs/v3_consistent_sN_p1/final_model.zip --run-dir runs/v3_consistent_sN
 FSLap-v0:
   n_envs: 32
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 1e6
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -29,6 +29,8 @@ fs_lap_env:
     track_kind: mixed
     vehicle: ojaswat2020_consistent
     random_start: true
+    random_start_speed: [0.0, 1.0]
+    braking_lookahead: true
     overspeed: terminate
     overspeed_tolerance: 0.01
     overspeed_weight: 2.0
@@ -37,4 +39,4 @@ fs_lap_env:
   eval_kwargs: {overspeed_tolerance: 0.02, stall_fraction: 0.0, track_seeds: [100000, 100012]}
   seed: 0
   eval_freq: 100000
-  checkpoint_freq: 250000
+  checkpoint_freq: 200000

@@ -26,6 +26,7 @@ fs_lap_env:
     overspeed_weight: 0.25
     stall_fraction: 0.3
     action_gain: 2.0
+    braking_lookahead: true  # the generalist's observation (its policy takes it)
   eval_kwargs: {overspeed: terminate, stall_fraction: 0.0}
   seed: 0
   eval_freq: 16384

@@ -1,0 +1,40 @@
+# Generalist, phase 2 of 2 (docs/generalisation.md): a tolerance curriculum for safety. Starts from
+# the phase-1 policy (ppo_generalist_ojaswat2020_phase1.yml: penalised overspeed, pace) and trains with
+# overspeed termination at a 1 % tolerance (half the evaluation's 2 %: a margin), the default
+# overspeed weight 2 s per m/s (every excess below the tolerance costs) and the standard
+# slide, random starts, stall rule, a new generated track (training seeds 0…99 999) each reset.
+# Selection (scripts/select_generalist.py): over every checkpoint of every seed, the highest finish
+# rate on the 12 validation tracks 100 000…100 011, then the lowest mean ratio to QSS (never the
+# held-out suite). Reproduce one seed N:
+#   fs-lap train --config agents/ppo_generalist_ojaswat2020_phase1.yml --seed N --run-dir runs/gen_ojaswat2020_sN_p1
+#   fs-lap train --config agents/ppo_generalist_ojaswat2020.yml --seed N \
+#       --init-model runs/gen_ojaswat2020_sN_p1/final_model.zip --run-dir runs/gen_ojaswat2020_sN
+FSLap-v0:
+  n_envs: 32
+  n_timesteps: !!float 5e5
+  policy: MlpPolicy
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+fs_lap_env:
+  env_kwargs:
+    track: generated
+    track_seeds: [0, 100000]
+    track_kind: mixed
+    vehicle: ojaswat2020
+    random_start: true
+    overspeed: terminate
+    overspeed_tolerance: 0.01
+    overspeed_weight: 2.0
+    stall_fraction: 0.3
+    action_gain: 2.0
+  eval_kwargs: {overspeed_tolerance: 0.02, stall_fraction: 0.0, track_seeds: [100000, 100012]}
+  seed: 0
+  eval_freq: 100000
+  checkpoint_freq: 250000
