@@ -1,4 +1,5 @@
-"""``braking_lookahead``: the observation plus the braking need one control step ahead (opt-in)."""
+"""``braking_lookahead`` / ``throttle_lookahead``: the braking need one control step ahead, at the current
+speed or after a full-throttle step (opt-in observation values)."""
 
 from __future__ import annotations
 
@@ -63,3 +64,26 @@ def test_lookahead_is_zero_where_nothing_ahead_is_slower():
     env = FSLapEnv(track="acceleration", braking_lookahead=True)
     obs, _ = env.reset(seed=0)
     assert obs[-1] == 0.0 and obs[3] == 0.0
+
+
+@pytest.mark.parametrize("d_m, frac", [(30.0, 0.95), (1.0, 0.99), (0.3, 0.995), (0.3, 1.0)])
+def test_throttle_lookahead_is_the_need_after_a_full_throttle_step(d_m, frac):
+    env = FSLapEnv(track=CORNER, braking_lookahead=True, throttle_lookahead=True, dt_s=0.05)
+    veh = load_vehicle("ojaswat2020")
+    cap = float(env.engine.piece_cap[1])
+    v = cap * frac  # at or under the corner's cap: no braking need at the current speed
+    env.reset(options={"s_m": 100.0 - d_m, "v_m_s": 0.0})
+    env._states[0, lay.ST_V] = v
+    env.engine.observe(env._states, env._obs)
+    obs = env._obs[0]
+    assert obs[3] == 0.0 and obs[-2] == 0.0
+    v1 = v + float(veh.accel_max(v, 0.0)) * 0.05
+    d1 = d_m - 0.5 * (v + v1) * 0.05
+    if v1 <= cap:
+        expect = 0.0
+    elif d1 <= 0.0:
+        expect = 3.0
+    else:
+        expect = min((v1 * v1 - cap * cap) / (2.0 * d1 * float(veh.decel_max(v1, 0.0))), 3.0)
+    assert obs[-1] == pytest.approx(expect, rel=1e-5, abs=1e-7)
+    assert env.observation_space.contains(obs)

@@ -68,7 +68,7 @@ def engine_for(name: str) -> LapEngine:
     if name not in ENGINES:
         track = SHORT_TRACK if name == "short" else name
         ENGINES[name] = LapEngine(LapConfig(track=track, observe_lap_fraction=True, privileged_qss=True,
-                                            braking_lookahead=True))
+                                            braking_lookahead=True, throttle_lookahead=True))
     return ENGINES[name]
 
 

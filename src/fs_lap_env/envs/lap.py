@@ -62,7 +62,7 @@ class FSLapEnv(gym.Env):
 
     `Box(float32)` of 5 + len(preview_m) (+1 with ``observe_lap_fraction``, +1 with
     ``privileged_qss``, + one per randomised vehicle parameter with ``observe_vehicle``, +1 with
-    ``braking_lookahead``); speeds are
+    ``braking_lookahead``, +1 with ``throttle_lookahead``); speeds are
     divided by the (base) car's top speed v_top:
 
     | Num | Observation | Min | Max |
@@ -77,6 +77,7 @@ class FSLapEnv(gym.Env):
     | opt | QSS speed here / v_top (``privileged_qss``, off by default) | 0 | 2 |
     | opt | each randomised factor f as (f − 1) / r (``observe_vehicle``; ``RANDOMISABLE`` order) | −1 | 1 |
     | opt | braking need one step ahead: as 3 with d − v·dt for d (``braking_lookahead``) | 0 | 3 |
+    | opt | the same after a full-throttle step (speed v + a⁺·dt; ``throttle_lookahead``) | 0 | 3 |
 
     The preview takes the minimum over each interval, so a short corner cannot fall between
     two preview points. Nothing is track-specific by default, so a policy can be tried on a
@@ -208,6 +209,7 @@ class FSLapEnv(gym.Env):
     | vehicle_randomisation | None | {parameter: relative range r} varied per episode (see above) |
     | observe_vehicle | False | append the episode's vehicle factors (needs vehicle_randomisation) |
     | braking_lookahead | False | append the braking need one control step ahead |
+    | throttle_lookahead | False | append the braking need after one full-throttle step |
     | render_mode | None | "rgb_array" or "human" |
 
     The arguments are ``fs_lap_env.sim.engine.LapConfig``'s fields, validated before any QSS
@@ -230,7 +232,8 @@ class FSLapEnv(gym.Env):
       distance to each slower piece shortened by v·dt; 3 when one starts within that step). The
       braking need alone stays small until too late for a corner only a little slower than the car
       (a braking distance under one step), where generalists overshot caps by 2–4 %; this tells the
-      policy one step early. Dynamics and reward unchanged.
+      policy one step early. ``throttle_lookahead`` (opt-in) appends the same need after one
+      full-throttle step (where flooring it now would leave the car). Dynamics and reward unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -262,6 +265,7 @@ class FSLapEnv(gym.Env):
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
+            throttle_lookahead: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
@@ -450,6 +454,7 @@ class FSLapDiscreteEnv(FSLapEnv):
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
+            throttle_lookahead: bool = False,
             **unknown: Any
             ):
         arguments = locals()

@@ -58,6 +58,7 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
+            throttle_lookahead: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))

@@ -75,6 +75,7 @@ class FSLapVectorEnv(VectorEnv):
             vehicle_randomisation: dict[str, float] | None = None,
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
+            throttle_lookahead: bool = False,
             **unknown: Any
             ):
         if render_mode is not None:

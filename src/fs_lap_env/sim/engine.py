@@ -85,6 +85,7 @@ ALLOWED = {
                               f"{', '.join(RANDOMISABLE)}"),
     "observe_vehicle": "True or False (True needs vehicle_randomisation)",
     "braking_lookahead": "True or False",
+    "throttle_lookahead": "True or False",
 }
 
 _Number = Annotated[float, Field(allow_inf_nan=False)]
@@ -129,6 +130,7 @@ class LapConfig(BaseModel):
     vehicle_randomisation: dict[str, _Number] | None = None
     observe_vehicle: bool = False
     braking_lookahead: bool = False
+    throttle_lookahead: bool = False
 
     _track: Track | None = PrivateAttr(None)
     _tracks: list = PrivateAttr(default_factory=list)
@@ -361,10 +363,12 @@ class LapEngine:
         cfg[lay.CF_SLIDE] = config.slide_loss
         cfg[lay.CF_VEHICLE_OBS] = self.n_vehicle_obs
         cfg[lay.CF_LOOKAHEAD] = float(config.braking_lookahead)
+        cfg[lay.CF_THROTTLE_LOOK] = float(config.throttle_lookahead)
         cfg.flags.writeable = False
         self.cfg = cfg
         self.obs_dim = lay.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \
-            + int(config.privileged_qss) + self.n_vehicle_obs + int(config.braking_lookahead)
+            + int(config.privileged_qss) + self.n_vehicle_obs + int(config.braking_lookahead) \
+            + int(config.throttle_lookahead)
         self.section_names = first.section_names
         self.piece_section = first.piece_section
         self.piece_cap_list = first.piece_cap_list
@@ -529,8 +533,9 @@ class LapEngine:
         if self.n_vehicle_obs:
             low = np.append(low, np.full(self.n_vehicle_obs, -1.0))
             high = np.append(high, np.full(self.n_vehicle_obs, 1.0))
-        if self.config.braking_lookahead:
-            low, high = np.append(low, 0.0), np.append(high, lay.NEED_CLIP)
+        for on in (self.config.braking_lookahead, self.config.throttle_lookahead):
+            if on:
+                low, high = np.append(low, 0.0), np.append(high, lay.NEED_CLIP)
         return low.astype(np.float32), high.astype(np.float32)
 
     # -- episode starts -----------------------------------------------------

@@ -117,8 +117,9 @@ CF_SLIDE = 16  # slide loss: a slide ends this × the excess below the cap
 CF_QSS_FIRST = 17  # QSS time of the first lap [s] (the standing lap of a standing run)
 CF_PROGRESS_RATE = 18  # progress_reward="distance": QSS time of the run / its distance [s/m]
 CF_VEHICLE_OBS = 19  # observed vehicle factors (0 unless observe_vehicle): columns ST_VEHICLE0 …
-CF_LOOKAHEAD = 20  # 1.0: observe the braking need one control step ahead (braking_lookahead; last value)
-N_CFG = 21
+CF_LOOKAHEAD = 20  # 1.0: observe the braking need one control step ahead (braking_lookahead)
+CF_THROTTLE_LOOK = 21  # 1.0: observe the braking need after one full-throttle step (throttle_lookahead; last)
+N_CFG = 22
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)

@@ -16,12 +16,13 @@ import math
 import numpy as np
 from numba import njit
 
-from fs_lap_env.models.vehicle import P_NGEARS, decel_max, gear_index
+from fs_lap_env.models.vehicle import P_NGEARS, accel_max, decel_max, gear_index
 from fs_lap_env.sim.layout import (
     CAP_CLIP,
     CF_DT,
     CF_LAPFRAC,
     CF_LOOKAHEAD,
+    CF_THROTTLE_LOOK,
     CF_PRIV,
     CF_VEHICLE_OBS,
     CF_VSCALE,
@@ -55,9 +56,30 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
     need = _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
+    _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs)
+
+
+@njit(cache=True, inline="always")
+def _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs):
+    """The opt-in last values: the braking need one step ahead at the current speed
+    (``braking_lookahead``), then after one full-throttle step (``throttle_lookahead``: the speed
+    v1 = v + a⁺(v)·dt and the distance ½ (v + v1)·dt a full-throttle step would reach), each by
+    ``lookahead_need``."""
+    n = int(cfg[CF_LOOKAHEAD] > 0.5) + int(cfg[CF_THROTTLE_LOOK] > 0.5)
+    if n == 0:
+        return
+    col = obs.shape[1] - n
+    dt = cfg[CF_DT]
+    dmax = preview_m[preview_m.shape[0] - 1]
     if cfg[CF_LOOKAHEAD] > 0.5:
-        obs[b, obs.shape[1] - 1] = lookahead_need(states, b, v, i, inv_brake, v * cfg[CF_DT], piece_s,
-                                                  piece_cap, preview_m[preview_m.shape[0] - 1])
+        obs[b, col] = lookahead_need(states, b, v, i, inv_brake, v * dt, piece_s, piece_cap, dmax)
+        col += 1
+    if cfg[CF_THROTTLE_LOOK] > 0.5:
+        v1 = v + accel_max(v, piece_kappa[i], p) * dt
+        if v1 < 0.0:
+            v1 = 0.0
+        obs[b, col] = lookahead_need(states, b, v1, i, 1.0 / decel_max(v1, piece_kappa[i], p),
+                                     0.5 * (v + v1) * dt, piece_s, piece_cap, dmax)
 
 
 @njit(cache=True, inline="always")
@@ -146,9 +168,7 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
             if start_rel > 0.0 and v > cap and nd > need:
                 need = nd
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
-    if cfg[CF_LOOKAHEAD] > 0.5:
-        obs[b, obs.shape[1] - 1] = lookahead_need(states, b, v, i, inv_brake, v * cfg[CF_DT], piece_s,
-                                                  piece_cap, preview_m[preview_m.shape[0] - 1])
+    _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs)
 
 
 @njit(cache=True, inline="always")
