@@ -27,6 +27,7 @@ fs_lap_env:
     stall_fraction: 0.3
     action_gain: 2.0
     braking_lookahead: true  # the generalist's observation (its policy takes it)
+    throttle_lookahead: true
     slide_loss: 0.0
   eval_kwargs: {overspeed: terminate, stall_fraction: 0.0, slide_loss: 2.0}
   seed: 0

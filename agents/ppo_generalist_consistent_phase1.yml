@@ -1,10 +1,11 @@
 # Generalist, phase 1 of 2 (docs/generalisation.md): pace. PPO for ojaswat2020_consistent on generated FS tracks
 # only: a new seeded track at every reset from training seeds 0…99 999 (even seeds autocross, odd
 # endurance), random start positions and speeds from rest to the QSS speed (standing starts anywhere),
-# the braking need one step ahead observed (braking_lookahead), overspeed penalised (not terminated),
+# the braking need one step ahead and after a full-throttle step observed (braking_lookahead,
+# throttle_lookahead), overspeed penalised (not terminated),
 # stall rule, action gain 2, lenient slide (slide_loss 0) as its specialist.
 # Phase 2 (ppo_generalist_consistent.yml) starts from this run's final model. Same content as
-# agents/ablations/ppo_generalist_v3_consistent_phase1.yml (the file the shipped runs were trained with).
+# agents/ablations/ppo_generalist_v4_consistent_phase1.yml (the file the shipped runs were trained with).
 FSLap-v0:
   n_envs: 32
   n_timesteps: !!float 1e6
@@ -27,6 +28,7 @@ fs_lap_env:
     random_start: true
     random_start_speed: [0.0, 1.0]
     braking_lookahead: true
+    throttle_lookahead: true
     overspeed: penalty
     overspeed_weight: 0.25
     stall_fraction: 0.3
