@@ -56,7 +56,9 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
     need = _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
-    _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs)
+    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+        _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p,
+                            obs)
 
 
 @njit(cache=True, inline="always")
@@ -168,7 +170,9 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
             if start_rel > 0.0 and v > cap and nd > need:
                 need = nd
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
-    _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs)
+    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+        _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p,
+                            obs)
 
 
 @njit(cache=True, inline="always")
@@ -245,8 +249,9 @@ def _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qs
         g0, g1 = int(states[b, ST_G0]), int(states[b, ST_G1])  # the car's track's grid
         obs[b, m] = interp_grid_range(pos, qss_s, qss_v, g0, g1, off) / vs
         m += 1
-    for k in range(int(cfg[CF_VEHICLE_OBS])):  # the episode's vehicle factors (observe_vehicle)
-        obs[b, m + k] = states[b, ST_VEHICLE0 + k]
+    if cfg[CF_VEHICLE_OBS] > 0.5:  # the episode's vehicle factors (observe_vehicle)
+        for k in range(int(cfg[CF_VEHICLE_OBS])):
+            obs[b, m + k] = states[b, ST_VEHICLE0 + k]
 
 
 @njit(cache=True, inline="always")
@@ -289,9 +294,10 @@ def _preview_periodic(pos, v, i, inv_brake, length, p0, p1, piece_s, piece_cap, 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def observe_cars(states, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p, qss_s, qss_v, obs):
-    """Observations of every car (after a reset); ``car_p`` holds each car's packed vehicle (row b)."""
+    """Observations of every car (after a reset); ``car_p``: each car's packed vehicle (row b)."""
     for b in range(states.shape[0]):
-        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s, qss_v, obs)
+        observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s,
+                    qss_v, obs)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -299,5 +305,5 @@ def observe_cars_tabled(states, cfg, piece_s, piece_kappa, piece_cap, preview_m,
                         pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs):
     """``observe_cars`` through the preview tables (the same observations, as the step kernels)."""
     for b in range(states.shape[0]):
-        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s,
-                           qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
+        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b],
+                           qss_s, qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)

@@ -48,7 +48,8 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
         for b in range(b0, b1):
             if moving(outs, b):
                 v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
-                move_substep(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_cap, car_p[b], outs)
+                move_substep(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_cap, car_p[b],
+                             outs)
                 # SPEC §8 traction energy of the sub-step into ST_ENERGY
                 add_traction_energy(states, b, v0, work[b, 0], work[b, 1], h, states[b, ST_TRAV] - trav0,
                                     car_p[b])
@@ -56,8 +57,8 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
         end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
                  info_cols)
     for b in range(b0, b1):
-        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s, qss_v,
-                           pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
+        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b],
+                           qss_s, qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
 
 
 # The step kernels run without Numba's reference counting (NRT): every array argument of
