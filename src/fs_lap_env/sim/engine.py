@@ -374,16 +374,18 @@ class LapEngine:
         self.piece_cap_list = first.piece_cap_list
 
     # -- the track distribution ---------------------------------------------
-    def _entry(self, track: Track) -> TrackEntry:
+    def _entry(self, track: Track, vehicle: VehicleParams | None = None) -> TrackEntry:
+        """The prepared entry of ``track`` for ``vehicle`` (default: the task's car)."""
         c = self.config
-        return prepare_track(("track", track_digest(track)), lambda: track, self.vehicle, c.start,
+        return prepare_track(("track", track_digest(track)), lambda: track, vehicle or self.vehicle, c.start,
                              c.qss_resolution_m, c.laps)
 
-    def _generated_entry(self, seed: int) -> TrackEntry:
+    def _generated_entry(self, seed: int, vehicle: VehicleParams | None = None) -> TrackEntry:
+        """The prepared entry of generated seed ``seed`` for ``vehicle`` (default: the task's car)."""
         c = self.config
         kind = generated_kind(int(seed), c.track_kind)
         return prepare_track(("generated", int(seed), kind), lambda: generate_track(int(seed), kind),
-                             self.vehicle, c.start, c.qss_resolution_m, c.laps)
+                             vehicle or self.vehicle, c.start, c.qss_resolution_m, c.laps)
 
     def _qss_total(self, entry: TrackEntry) -> float:
         """QSS time of a whole run on the entry's track: its first lap, then flying laps [s]."""
@@ -442,29 +444,23 @@ class LapEngine:
                     raise InputError(f"reset options: track_seed = {seed!r} must be an integer ≥ 0")
             else:
                 seed = int(rng.integers(c.track_seeds[0], c.track_seeds[1]))
-            kind = generated_kind(int(seed), c.track_kind)
-            key, make = ("generated", int(seed), kind), (lambda: generate_track(int(seed), kind))
+            vehicle, observed = self.draw_vehicle(rng) if self.randomised else (self.vehicle, _NO_FACTORS)
+            return self.layout.add(self._generated_entry(int(seed), vehicle)), observed
+        if "track_seed" in options:
+            raise InputError("reset options: track_seed needs track='generated'; with a pool give "
+                             "track_index")
+        if "track_index" in options:
+            k = options["track_index"]
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(self.pool):
+                raise InputError(f"reset options: track_index = {k!r} is outside the pool "
+                                 f"0…{len(self.pool) - 1}")
+            k = int(k)
         else:
-            if "track_seed" in options:
-                raise InputError("reset options: track_seed needs track='generated'; with a pool give "
-                                 "track_index")
-            if "track_index" in options:
-                k = options["track_index"]
-                if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(self.pool):
-                    raise InputError(f"reset options: track_index = {k!r} is outside the pool "
-                                     f"0…{len(self.pool) - 1}")
-                k = int(k)
-            else:
-                k = 0 if len(self.pool) == 1 else int(rng.integers(0, len(self.pool)))
-            if not self.randomised:
-                return k, _NO_FACTORS
-            pool_entry = self.pool[k]
-            key, make = pool_entry.key[0], (lambda: pool_entry.track)
-        vehicle, observed = self.vehicle, _NO_FACTORS
-        if self.randomised:
-            vehicle, observed = self.draw_vehicle(rng)
-        entry = prepare_track(key, make, vehicle, c.start, c.qss_resolution_m, c.laps)
-        return self.layout.add(entry), observed
+            k = 0 if len(self.pool) == 1 else int(rng.integers(0, len(self.pool)))
+        if not self.randomised:
+            return k, _NO_FACTORS
+        vehicle, observed = self.draw_vehicle(rng)
+        return self.layout.add(self._entry(self.pool[k].track, vehicle)), observed
 
     def draw_vehicle(self, rng: np.random.Generator) -> tuple[VehicleParams, np.ndarray]:
         """A variant of the car for one episode: each randomised parameter times a factor drawn
