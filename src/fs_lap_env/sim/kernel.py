@@ -28,6 +28,7 @@ from numba import njit
 
 from fs_lap_env.models.vehicle import P_MASS, decel_max, pedal_accel, resistance_force
 from fs_lap_env.sim.layout import (
+    next_piece,
     CF_DT,
     CF_NSUB,
     CF_SLIDE,
@@ -133,12 +134,9 @@ def path_overspeed(pos, v, a, ds, i, closed, length, p0, p1, piece_s, piece_cap,
         if end_rel >= x_end:
             break
         x_lo = end_rel
-        j += 1
-        if j >= p1:
-            if not closed:
-                break
-            j = p0
-            offset += length
+        j, offset, more = next_piece(j, offset, p0, p1, closed, length)
+        if not more:
+            break
     return excess, excess_rel
 
 

@@ -220,6 +220,20 @@ def fold_cap_into_preview(preview_m, start_rel, end_rel, cap_obs, k_first, out, 
 
 
 @njit(cache=True, inline="always")
+def next_piece(j, offset, p0, p1, closed, length):
+    """The piece after global piece ``j`` along a car's track [p0, p1) and the distance offset [m] of
+    the lap it lies on: (j, offset, more), wrapping to p0 one lap on (offset + length) on a closed
+    track; ``more`` is False past the last piece of an open track (the walks over the pieces ahead:
+    ``kernel.path_overspeed``, ``observe``'s preview walk and lookahead)."""
+    j += 1
+    if j >= p1:
+        if not closed:
+            return j, offset, False
+        return p0, offset + length, True
+    return j, offset, True
+
+
+@njit(cache=True, inline="always")
 def clip_pedal(cfg, action):
     """pedal = clip(gain × action, −1, 1)."""
     pedal = cfg[CF_GAIN] * action

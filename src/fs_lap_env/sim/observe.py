@@ -18,6 +18,7 @@ from numba import njit
 
 from fs_lap_env.models.vehicle import P_NGEARS, accel_max, decel_max, gear_index
 from fs_lap_env.sim.layout import (
+    next_piece,
     CAP_CLIP,
     CF_DT,
     CF_LAPFRAC,
@@ -117,12 +118,9 @@ def lookahead_need(states, b, v, i, inv_brake, look_m, piece_s, piece_cap, dmax)
             nd = (v * v - cap * cap) * inv_brake / (2.0 * d)
             if nd > need:
                 need = nd
-        j += 1
-        if j >= p1:
-            if not closed:
-                break
-            j = p0
-            offset += length
+        j, offset, more = next_piece(j, offset, p0, p1, closed, length)
+        if not more:
+            break
     return min(need, NEED_CLIP)
 
 
@@ -215,12 +213,9 @@ def _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m,
         nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
         if start_rel > 0.0 and v > cap and nd > need:
             need = nd
-        j += 1
-        if j >= p1:
-            if not closed:
-                break
-            j = p0
-            offset += length
+        j, offset, more = next_piece(j, offset, p0, p1, closed, length)
+        if not more:
+            break
     return need
 
 
