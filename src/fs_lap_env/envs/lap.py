@@ -35,6 +35,8 @@ from fs_lap_env.solvers.qss_grid import QSSResult
 # the state and output columns the step reads (module constants: faster than attribute look-ups)
 _ST_START, _ST_TRAV, _ST_V, _ST_T, _ST_POS = lay.ST_START, lay.ST_TRAV, lay.ST_V, lay.ST_T, lay.ST_POS
 _ST_PIECE, _ST_P0 = lay.ST_PIECE, lay.ST_P0
+_FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+_ST_HEAD = max(_ST_START, _ST_TRAV, _ST_V, _ST_T, _ST_POS, _ST_PIECE) + 1  # the step reads columns < this
 _OUT_EXCESS, _OUT_FINISHED, _OUT_CRASHED = lay.OUT_EXCESS, lay.OUT_FINISHED, lay.OUT_CRASHED
 _OUT_R0 = lay.OUT_R_PROGRESS
 _PART0, _PART1, _PART2, _PART3 = lay.REWARD_PARTS  # (four parts: the literal in FSLapEnv._info)
@@ -286,15 +288,21 @@ class FSLapEnv(gym.Env):
         self._term = np.zeros(1, dtype=np.bool_)
         self._trunc = np.zeros(1, dtype=np.bool_)
         self._obs = np.zeros((1, e.obs_dim), dtype=np.float32)
-        self._episode: dict[str, Any] = {}
+        # Views the step reads through (the buffers above live as long as the env): the state
+        # columns the step's info needs (ST_POS … ST_START), the outputs, the observation.
+        self._state_head = self._states[0, :_ST_HEAD]
+        self._out_row = self._outs[0]
+        self._obs_row = self._obs[0]
+        self._piece0 = 0  # the episode's first global piece index (ST_P0, fixed until the next reset)
+        self._started = False  # an episode has been started (by reset)
         self._needs_reset = True  # before the first reset and after an episode ended
         self._renderer = None
         self._kernel, self._kernel_args = None, ()  # the step kernel and its arguments (set by reset)
         self._gain = e.action_gain
-        self._trace_s: list[float] = []
-        self._trace_v: list[float] = []
-        self._trace_pedal: list[float] = []
-        self._trace_t: list[float] = []
+        # this episode's steps, one (distance from the start [m], speed [m/s], clock [s], raw action)
+        # per step (``trace`` turns them into arrays), after the start's (distance, speed)
+        self._start_sv: tuple[float, float] = (0.0, 0.0)
+        self._trace: list[tuple[float, float, float, float]] = []
 
     # Gymnasium API ------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -303,12 +311,11 @@ class FSLapEnv(gym.Env):
         self._states[0] = e.start_state(self.np_random, options)
         e.sync_vehicles(self._states, (0,))
         self._entry = e.entry_of(self._states[0])
+        self._piece0 = int(self._states[0, _ST_P0])
         e.observe(self._states, self._obs)
-        self._episode = {"trace_s": [self._states[0, lay.ST_START]], "trace_v": [self._states[0, lay.ST_V]],
-                         "trace_pedal": [], "trace_t": [0.0]}
-        ep = self._episode  # (the step appends to these lists through its own references)
-        self._trace_s, self._trace_v, self._trace_pedal, self._trace_t = (
-            ep["trace_s"], ep["trace_v"], ep["trace_pedal"], ep["trace_t"])
+        self._start_sv = (float(self._states[0, lay.ST_START]), float(self._states[0, lay.ST_V]))
+        self._trace = []
+        self._started = True
         if self._renderer is not None and self._renderer.qss is not self._entry.qss:  # a new track
             self._renderer.close()
             self._renderer = None
@@ -328,35 +335,37 @@ class FSLapEnv(gym.Env):
         if self._needs_reset:
             raise EpisodeOrderError(
                 "FSLap step: call reset() first (" + ("the episode has ended: terminated or truncated"
-                                                      if self._episode else "no episode started yet") + ")")
-        x = scalar_action(action)  # (refuses NaN)
+                                                      if self._started else "no episode started yet") + ")")
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype in _FLOAT_DTYPES:
+            x = action.item()  # the policy's usual action: read directly (the kernel refuses NaN)
+        else:
+            x = scalar_action(action)  # (refuses NaN)
         self._action[0] = x
-        self._kernel(*self._kernel_args)  # e.step on this env's buffers, without its look-ups
-        st = self._states[0].tolist()
-        out = self._outs[0].tolist()
-        self._trace_s.append(st[_ST_START] + st[_ST_TRAV])
-        self._trace_v.append(st[_ST_V])
-        pedal = self._gain * x
-        self._trace_pedal.append(1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal))
-        self._trace_t.append(st[_ST_T])
-        terminated = bool(self._term[0])
-        truncated = bool(self._trunc[0])
+        if self._kernel(*self._kernel_args) < 0:  # e.step on this env's buffers, without its look-ups
+            scalar_action(action)  # a NaN pedal: nothing moved; raise the error scalar_action gives
+        st = self._state_head.tolist()  # (Python floats: cheaper to read than numpy scalars)
+        out = self._out_row.tolist()
+        self._trace.append((st[_ST_START] + st[_ST_TRAV], st[_ST_V], st[_ST_T], x))
+        terminated = self._term.item()
+        truncated = self._trunc.item()
         done = terminated or truncated
         info = self._info(st, out, done)
         self._needs_reset = done
         if self.render_mode == "human":
             self.render()
-        return self._obs[0].copy(), self._rewards.item(), terminated, truncated, info
+        return self._obs_row.copy(), self._rewards.item(), terminated, truncated, info
 
     def _info(self, st: list, out: list, done: bool) -> dict[str, Any]:
+        """The step's info from ``st`` (the state row's first ``_ST_HEAD`` columns) and ``out``
+        (its outputs row), as Python values."""
         entry = self._entry
-        piece = int(st[_ST_PIECE]) - int(st[_ST_P0])  # within the car's own track
+        piece = int(st[_ST_PIECE]) - self._piece0  # within the car's own track
         info: dict[str, Any] = {
             "s_m": st[_ST_POS],
             "distance_m": st[_ST_TRAV],
             "v_m_s": st[_ST_V],
             "lap_time_s": st[_ST_T],
-            "segment": entry.section_names[entry.piece_section[piece]],
+            "segment": entry.piece_section_name[piece],
             "v_lim_m_s": entry.piece_cap_list[piece],
             "overspeed_m_s": out[_OUT_EXCESS],
             "is_success": out[_OUT_FINISHED] > 0.5 and not out[_OUT_CRASHED] > 0.5,
@@ -366,7 +375,7 @@ class FSLapEnv(gym.Env):
             "track": entry.name,
         }
         if done:
-            info["lap"] = lap_summary(self.engine, st, out)
+            info["lap"] = lap_summary(self.engine, self._states[0].tolist(), out)
         return info
 
     def __getstate__(self) -> dict[str, Any]:
@@ -376,6 +385,9 @@ class FSLapEnv(gym.Env):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        # pickling copied the views: make them views of the unpickled buffers again
+        self._state_head = self._states[0, :_ST_HEAD]
+        self._out_row, self._obs_row = self._outs[0], self._obs[0]
         if self._kernel_args:
             self._kernel = self.engine.step_kernel_for(self._kernel_args)
 
@@ -399,9 +411,11 @@ class FSLapEnv(gym.Env):
 
     def trace(self) -> dict[str, np.ndarray]:
         """This episode so far: distance [m] (unwrapped from the start), speed, time, pedal."""
-        ep = self._episode
-        return {"s_m": np.asarray(ep["trace_s"]), "v_m_s": np.asarray(ep["trace_v"]),
-                "t_s": np.asarray(ep["trace_t"]), "pedal": np.asarray(ep["trace_pedal"])}
+        steps = np.asarray(self._trace, dtype=float).reshape(-1, 4)
+        s0, v0 = self._start_sv
+        return {"s_m": np.concatenate([[s0], steps[:, 0]]), "v_m_s": np.concatenate([[v0], steps[:, 1]]),
+                "t_s": np.concatenate([[0.0], steps[:, 2]]),
+                "pedal": np.clip(self._gain * steps[:, 3], -1.0, 1.0)}
 
     def render(self):
         if self.render_mode is None:
@@ -411,8 +425,8 @@ class FSLapEnv(gym.Env):
             from fs_lap_env.report.render import EpisodeRenderer
 
             self._renderer = EpisodeRenderer(self.qss, human=self.render_mode == "human")
-        tr = self._episode
-        return self._renderer.draw(tr["trace_s"], tr["trace_v"], float(self._states[0, lay.ST_POS]))
+        tr = self.trace()
+        return self._renderer.draw(tr["s_m"], tr["v_m_s"], float(self._states[0, lay.ST_POS]))
 
     def close(self):
         if self._renderer is not None:

@@ -54,6 +54,7 @@ class TrackEntry:
     section_names: list[str] = field(default_factory=list)
     piece_section: list[int] = field(default_factory=list)
     piece_cap_list: list[float] = field(default_factory=list)
+    piece_section_name: list[str] = field(default_factory=list)  # each piece's section name
     # preview tables (sim.preview), built on first use per (preview distances, speed scale)
     preview_tables: dict[tuple, PreviewTable] = field(default_factory=dict)
 
@@ -153,6 +154,7 @@ def prepare_track(key: tuple, make_track: Callable[[], Track], vehicle: VehicleP
         section_names=[sec.name for sec in track.sections],
         piece_section=np.asarray(track.piece_section).tolist(),
         piece_cap_list=np.asarray(qss.piece_caps_m_s, dtype=float).tolist(),
+        piece_section_name=[track.sections[k].name for k in np.asarray(track.piece_section).tolist()],
     )
     _CACHE[full] = entry
     while len(_CACHE) > CACHE_SIZE:
