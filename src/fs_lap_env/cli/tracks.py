@@ -16,7 +16,8 @@ def add_parser(commands: CommandRegistry) -> None:
     g = commands.subcommands("tracks").add_parser(
         "generate", handler=cmd_generate, help="generate a seeded FS-rule autocross/endurance layout")
     g.add_argument("--seed", type=_seed, required=True, metavar="N", help="non-negative integer seed")
-    g.add_argument("--kind", choices=["autocross", "endurance"], default="autocross")
+    g.add_argument("--kind", choices=["autocross", "endurance", "open"], default="autocross",
+                   help="FS autocross or endurance rules, or open (not FS: straights up to 450 m)")
     g.add_argument("--out", required=True, type=output_file(*EXPORT_SUFFIXES), metavar="FILE",
                    help="track file to write: .yaml/.yml/.toml (segments) or .csv (centre line)")
     g.add_argument("--plot", type=output_file(".png"), metavar="PNG",

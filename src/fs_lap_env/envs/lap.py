@@ -187,7 +187,8 @@ class FSLapEnv(gym.Env):
     |---|---|---|
     | track | "fb2020_endurance" | a shipped name, file or Track; a list (a pool); or "generated" |
     | track_seeds | (0, 100000) | generated-track seeds [low, high) (training 0…99 999) |
-    | track_kind | "autocross" | "autocross", "endurance" or "mixed" (even seeds autocross) |
+    | track_kind | "autocross" | "autocross", "endurance", "open" (not FS: long straights), "mixed" |
+    |  |  | (even seeds autocross), "mixed_open" (seed % 3: autocross, endurance, open) |
     | vehicle | "ojaswat2020" | preset name, YAML path or VehicleParams |
     | dt_s | 0.05 | control time step, 0.001 … 0.2 s, with dt_s / substeps ≤ 0.1 s |
     | substeps | 2 | integration sub-steps per control step, an integer 1 … 100 |
@@ -243,7 +244,7 @@ class FSLapEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
             track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: Literal["autocross", "endurance", "mixed"] = "autocross",
+            track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross",
             vehicle: str | Path | VehicleParams = "ojaswat2020",
             dt_s: float = DEFAULT_DT_S,
             substeps: int = DEFAULT_SUBSTEPS,
@@ -444,7 +445,7 @@ class FSLapDiscreteEnv(FSLapEnv):
                  levels: Sequence[float] = tuple(np.linspace(-1.0, 1.0, 9)), *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
             track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: Literal["autocross", "endurance", "mixed"] = "autocross",
+            track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross",
             vehicle: str | Path | VehicleParams = "ojaswat2020",
             dt_s: float = DEFAULT_DT_S,
             substeps: int = DEFAULT_SUBSTEPS,

@@ -34,7 +34,7 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
     def __init__(self, num_envs: int = 16, seed: int | None = None, *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
             track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: Literal["autocross", "endurance", "mixed"] = "autocross",
+            track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross",
             vehicle: str | Path | VehicleParams = "ojaswat2020",
             dt_s: float = DEFAULT_DT_S,
             substeps: int = DEFAULT_SUBSTEPS,

@@ -31,8 +31,11 @@ import numpy as np
 from fs_lap_env.errors import InputError
 from fs_lap_env.models.track import Track, track_from_segments
 
-Kind = Literal["autocross", "endurance"]
-KINDS: tuple[str, ...] = ("autocross", "endurance")
+Kind = Literal["autocross", "endurance", "open"]
+#: The layout kinds: the two FS course rule sets, then "open" (not an FS rule set, see RULES).
+#: A kind's index seeds its generator, so new kinds go at the end.
+KINDS: tuple[str, ...] = ("autocross", "endurance", "open")
+FS_KINDS: tuple[str, ...] = ("autocross", "endurance")
 TWO_PI = 2.0 * math.pi
 DEG = math.pi / 180.0
 
@@ -82,6 +85,17 @@ RULES: dict[str, CourseRules] = {
         constant_turn_diameter_m=(30.0, 54.0), hairpin_min_outside_diameter_m=9.0,
         slalom_spacing_m=(9.0, 15.0), min_track_width_m=4.5, track_width_m=5.0,
         lap_length_m=(900.0, 1500.0), avg_speed_km_h=(48.0, 57.0),
+    ),
+    # Not an FS rule set: the endurance elements with straights up to 450 m and constant turns up
+    # to 160 m across, on 1.5-4 km laps, for drivers that must also lap faster tracks than FS
+    # courses allow (fb2020_endurance starts with a 410 m straight; generated_7km has a 720 m one
+    # and 77 m-radius corners). The consistent car reaches 42-47 m/s on them, against 21-27 m/s on
+    # the FS kinds (docs/track-generator.md).
+    "open": CourseRules(
+        kind="open", straight_max_m=450.0, straight_max_between_hairpins_m=450.0,
+        constant_turn_diameter_m=(30.0, 160.0), hairpin_min_outside_diameter_m=9.0,
+        slalom_spacing_m=(9.0, 15.0), min_track_width_m=4.5, track_width_m=5.0,
+        lap_length_m=(1500.0, 4000.0), avg_speed_km_h=(60.0, 110.0),
     ),
 }
 

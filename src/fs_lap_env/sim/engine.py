@@ -58,8 +58,9 @@ ALLOWED = {
               "each reset) or a list of 1…100000 names / paths / Tracks (a pool)"),
     "track_seeds": f"two integers (low, high), 0 ≤ low < high ≤ {TRACK_SEED_MAX}: generated-track seeds "
                    "[low, high)",
-    "track_kind": "'autocross', 'endurance' or 'mixed' (generated tracks; mixed: even seeds autocross, "
-                  "odd seeds endurance)",
+    "track_kind": "'autocross', 'endurance', 'open', 'mixed' or 'mixed_open' (generated tracks; mixed: "
+                  "even seeds autocross, odd seeds endurance; mixed_open: seed % 3 = 0 autocross, 1 "
+                  "endurance, 2 open)",
     "vehicle": "a preset name, a vehicle YAML path or a VehicleParams",
     "dt_s": f"a number {DT_MIN_S} ≤ dt_s ≤ {DT_MAX_S} s, with dt_s / substeps ≤ {SUBSTEP_MAX_S} s",
     "substeps": f"an integer 1…{SUBSTEPS_MAX} (not a bool), with dt_s / substeps ≤ {SUBSTEP_MAX_S} s",
@@ -126,7 +127,7 @@ class LapConfig(BaseModel):
     slide_loss: _Number = Field(lay.SLIDE_LOSS, ge=0.0, le=10.0)
     qss_resolution_m: _Number = Field(0.05, ge=0.001, le=10.0)
     track_seeds: tuple[int, int] = (0, 100_000)
-    track_kind: Literal["autocross", "endurance", "mixed"] = "autocross"
+    track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross"
     vehicle_randomisation: dict[str, _Number] | None = None
     observe_vehicle: bool = False
     braking_lookahead: bool = False
@@ -280,10 +281,13 @@ def _config_error_line(exc: ValidationError, settings: dict[str, Any]) -> str:
 
 
 def generated_kind(seed: int, track_kind: str) -> str:
-    """The FS course kind of generated seed ``seed``: ``track_kind``, or for ``"mixed"`` autocross on
-    even seeds and endurance on odd ones."""
+    """The layout kind of generated seed ``seed``: ``track_kind``, or for ``"mixed"`` autocross on
+    even seeds and endurance on odd ones, for ``"mixed_open"`` autocross, endurance and open
+    (``track_gen.RULES``) by ``seed % 3``."""
     if track_kind == "mixed":
         return TRACK_KINDS[seed % 2]
+    if track_kind == "mixed_open":
+        return TRACK_KINDS[seed % 3]
     return track_kind
 
 
