@@ -19,6 +19,7 @@ from fs_lap_env.cli.main import main as cli_main
 from fs_lap_env.errors import InputError
 from fs_lap_env.models.track import load_track
 from fs_lap_env.models.track_gen import (
+    FS_KINDS,
     KINDS,
     RULES,
     element_kind,
@@ -95,11 +96,16 @@ def check_rules(seed: int, kind: str) -> None:
             assert s_lo - 1e-6 <= spacing <= s_hi + 1e-6, (where, sec.name, spacing)
     # no self-intersection: points further apart along the track than pi/2 * width are >= width apart
     s = np.arange(len(xy)) * (track.length_m / len(xy))
-    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-    ds = np.abs(s[:, None] - s[None, :])
-    ds = np.minimum(ds, track.length_m - ds)
-    far = ds > 0.5 * math.pi * rules.clearance_m + 2.0
-    assert d[far].min() >= rules.track_width_m, (where, d[far].min())
+    closest = math.inf
+    for i0 in range(0, len(xy), 500):  # (in blocks of rows: an open layout has up to 4 000 points)
+        blk = slice(i0, i0 + 500)
+        d = np.hypot(xy[blk, None, 0] - xy[None, :, 0], xy[blk, None, 1] - xy[None, :, 1])
+        ds = np.abs(s[blk, None] - s[None, :])
+        ds = np.minimum(ds, track.length_m - ds)
+        far = ds > 0.5 * math.pi * rules.clearance_m + 2.0
+        if far.any():
+            closest = min(closest, float(d[far].min()))
+    assert closest >= rules.track_width_m, (where, closest)
     # loads and solves
     t = lap_time(track, "ojaswat2020_consistent", resolution_m=1.0)
     assert 20.0 < t < 300.0, where
@@ -107,15 +113,25 @@ def check_rules(seed: int, kind: str) -> None:
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_rules_hold_fast(kind):
-    for seed in FAST_SEEDS:
+    for seed in FAST_SEEDS if kind in FS_KINDS else range(8):
         check_rules(seed, kind)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 def test_rules_hold_1000_seeds(kind):
-    for seed in SLOW_SEEDS:
+    # the FS kinds over 1 000 seeds; the open kind (not FS rules, 2-4x longer laps) over 200
+    for seed in SLOW_SEEDS if kind in FS_KINDS else range(200):
         check_rules(seed, kind)
+
+
+def test_open_kind_is_faster_than_fs_courses():
+    # what the kind is for: straights and speeds beyond the FS rules (fb2020's 410 m straight)
+    speeds = [solve_qss(generate_track(seed, "open"), "ojaswat2020_consistent", resolution_m=1.0).v_m_s.max()
+              for seed in range(5)]
+    assert min(speeds) > 35.0
+    assert max(max(sec.length_m for sec in generate_track(seed, "open").sections if sec.kind == "straight")
+               for seed in range(5)) > RULES["endurance"].straight_max_m
 
 
 def test_every_element_kind_appears():
@@ -140,7 +156,8 @@ def test_determinism_and_golden_values():
     # measured once; a change here means seeds no longer give the tracks they used to
     golden = {("autocross", 0): (76, 909.283903), ("autocross", 1): (88, 1071.213675),
               ("autocross", 2): (73, 762.944633), ("endurance", 0): (49, 940.352425),
-              ("endurance", 1): (80, 997.396490), ("endurance", 2): (68, 1054.663211)}
+              ("endurance", 1): (80, 997.396490), ("endurance", 2): (68, 1054.663211),
+              ("open", 0): (49, 1990.582106), ("open", 2): (65, 2917.999052)}
     for (kind, seed), (nseg, length) in golden.items():
         lay = generate_layout(seed, kind)
         assert len(lay.segments) == nseg
