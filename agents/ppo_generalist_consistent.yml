@@ -1,17 +1,17 @@
 # Generalist, phase 2 of 2 (docs/generalisation.md): safety. From phase 1's final model
 # (ppo_generalist_consistent_phase1.yml), overspeed terminates at a 1 % tolerance (half the evaluation's),
-# overspeed weight 2 s per m/s, standard slide, the same starts and observation (braking_lookahead, throttle_lookahead), 1 M steps,
-# checkpoints every 200 k. Selection (scripts/select_generalist.py): over every checkpoint of every
-# seed, the highest finish rate on the 12 validation tracks 100 000…100 011, then the lowest mean
-# ratio to QSS (never the held-out suite). Same content as
-# agents/ablations/ppo_generalist_v4_consistent.yml (the file the shipped runs were trained with).
+# overspeed weight 2 s per m/s, standard slide, the same starts and observation (braking_lookahead,
+# throttle_lookahead), 2 M steps, checkpoints every 250 k. Selection (scripts/select_generalist.py): over
+# every checkpoint of every seed, the highest finish rate on the 12 validation tracks 100 000…100 011, then
+# the lowest mean ratio to QSS (never the held-out suite). Same content as
+# agents/ablations/ppo_generalist_v5_consistent.yml (the file the shipped runs were trained with).
 # Reproduce one seed N:
-#   fs-lap train --config agents/ppo_generalist_consistent_phase1.yml --seed N --run-dir runs/v4_consistent_sN_p1
+#   fs-lap train --config agents/ppo_generalist_consistent_phase1.yml --seed N --run-dir runs/v5_consistent_sN_p1
 #   fs-lap train --config agents/ppo_generalist_consistent.yml --seed N \
-#       --init-model runs/v4_consistent_sN_p1/final_model.zip --run-dir runs/v4_consistent_sN
+#       --init-model runs/v5_consistent_sN_p1/final_model.zip --run-dir runs/v5_consistent_sN
 FSLap-v0:
   n_envs: 32
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 2e6
   policy: MlpPolicy
   n_steps: 256
   batch_size: 1024
@@ -40,4 +40,4 @@ fs_lap_env:
   eval_kwargs: {overspeed_tolerance: 0.02, stall_fraction: 0.0, track_seeds: [100000, 100012]}
   seed: 0
   eval_freq: 100000
-  checkpoint_freq: 200000
+  checkpoint_freq: 250000
