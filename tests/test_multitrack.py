@@ -91,9 +91,10 @@ def test_mixed_open_draws_the_kind_by_seed_mod_3():
     from fs_lap_env.models.track_gen import generate_track
 
     env = FSLapEnv(track="generated", track_seeds=(3000, 3006), track_kind="mixed_open")
-    for seed, kind in zip(range(3000, 3006), ("autocross", "endurance", "open") * 2):
+    kinds = ("autocross", "endurance", "open")
+    for seed, kind in zip(range(3000, 3006), kinds * 2):
         _, info = env.reset(seed=0, options={"track_seed": seed})
-        assert info["track"] == f"gen_{kind}_{seed}" and seed % 3 == ("autocross", "endurance", "open").index(kind)
+        assert info["track"] == f"gen_{kind}_{seed}" and seed % 3 == kinds.index(kind)
     np.testing.assert_array_equal(env.track.piece_kappa, generate_track(3005, "open").piece_kappa)
     with pytest.raises(InputError, match="mixed_open"):
         FSLapEnv(track="generated", track_kind="mixed_opne")
