@@ -35,7 +35,9 @@ def main() -> None:
             action, _ = model.predict(obs, deterministic=True)
             before = env._states[0].copy()
             obs, _, term, trunc, info = env.step(action)
-            hist.append((before[lay.ST_POS], before[lay.ST_V], float(action[0]), obs[3], obs[2]))
+            # the pedal the car got: clip(gain × action, −1, 1) (the raw action is half of it at gain 2)
+            pedal = min(max(env.engine.action_gain * float(action[0]), -1.0), 1.0)
+            hist.append((before[lay.ST_POS], before[lay.ST_V], pedal, obs[3], obs[2]))
             if term or trunc:
                 break
         lap = info["lap"]
