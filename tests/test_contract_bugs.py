@@ -363,6 +363,8 @@ def test_step_before_reset_raises_a_clear_error():
     env = FSLapEnv(track="skidpad")
     with pytest.raises(InputError, match="reset"):
         env.step(np.array([0.0], dtype=np.float32))
+    with pytest.raises(InputError, match="reset"):  # the trace of no episode: refused, not made up
+        env.trace()
     venv = gym.make_vec("FSLap-v0", num_envs=2, vectorization_mode="vector_entry_point", track="skidpad")
     with pytest.raises(InputError, match="reset"):
         venv.step(np.zeros((2, 1), dtype=np.float32))

@@ -86,15 +86,13 @@ def test_generated_resets_are_seeded_and_track_seed_picks_one():
     np.testing.assert_array_equal(a.track.piece_kappa, want.piece_kappa)
 
 
-
 def test_mixed_open_draws_the_kind_by_seed_mod_3():
     from fs_lap_env.models.track_gen import generate_track
 
     env = FSLapEnv(track="generated", track_seeds=(3000, 3006), track_kind="mixed_open")
-    kinds = ("autocross", "endurance", "open")
-    for seed, kind in zip(range(3000, 3006), kinds * 2):
+    for seed in range(3000, 3006):  # 3000 % 3 == 0: autocross, endurance, open, autocross, ...
         _, info = env.reset(seed=0, options={"track_seed": seed})
-        assert info["track"] == f"gen_{kind}_{seed}" and seed % 3 == kinds.index(kind)
+        assert info["track"] == f"gen_{('autocross', 'endurance', 'open')[seed % 3]}_{seed}"
     np.testing.assert_array_equal(env.track.piece_kappa, generate_track(3005, "open").piece_kappa)
     with pytest.raises(InputError, match="mixed_open"):
         FSLapEnv(track="generated", track_kind="mixed_opne")

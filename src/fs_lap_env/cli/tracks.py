@@ -14,7 +14,8 @@ def add_parser(commands: CommandRegistry) -> None:
     from fs_lap_env.models.track_gen import EXPORT_SUFFIXES
 
     g = commands.subcommands("tracks").add_parser(
-        "generate", handler=cmd_generate, help="generate a seeded FS-rule autocross/endurance layout")
+        "generate", handler=cmd_generate,
+        help="generate a seeded FS-rule autocross/endurance layout (or an open one, not FS)")
     g.add_argument("--seed", type=_seed, required=True, metavar="N", help="non-negative integer seed")
     g.add_argument("--kind", choices=["autocross", "endurance", "open"], default="autocross",
                    help="FS autocross or endurance rules, or open (not FS: straights up to 450 m)")

@@ -412,6 +412,8 @@ class FSLapEnv(gym.Env):
 
     def trace(self) -> dict[str, np.ndarray]:
         """This episode so far: distance [m] (unwrapped from the start), speed, time, pedal."""
+        if not self._started:
+            raise EpisodeOrderError("FSLap trace: call reset() first (no episode started yet)")
         steps = np.asarray(self._trace, dtype=float).reshape(-1, 4)
         s0, v0 = self._start_sv
         return {"s_m": np.concatenate([[s0], steps[:, 0]]), "v_m_s": np.concatenate([[v0], steps[:, 1]]),

@@ -1,4 +1,5 @@
-"""Procedural Formula Student autocross / endurance layouts from a seed.
+"""Procedural Formula Student autocross / endurance layouts from a seed (and, beyond the FS rules, an
+"open" kind with long straights for training drivers for faster tracks: see ``RULES``).
 
 ``generate_track(seed, kind)`` returns a closed :class:`~fs_lap_env.models.track.Track` built from
 straights and arcs whose element sizes follow the Formula SAE course specifications
@@ -629,7 +630,8 @@ def generate_layout(seed: int, kind: Kind = "autocross") -> GeneratedLayout:
         track = track_from_segments(
             name, b.segments, closed=True, default_start="flying",
             source=f"fs_lap_env.models.track_gen.generate_track(seed={seed}, kind='{kind}')",
-            description=f"generated FS {kind} layout, seed {seed}",
+            description=(f"generated FS {kind} layout, seed {seed}" if kind in FS_KINDS
+                         else f"generated {kind} layout (not FS rules), seed {seed}"),
         )
         return GeneratedLayout(track, tuple(b.segments), tuple(b.elements), rules, seed, kind, attempt,
                                np.asarray(b.cones).reshape(-1, 2))
@@ -637,7 +639,8 @@ def generate_layout(seed: int, kind: Kind = "autocross") -> GeneratedLayout:
 
 
 def generate_track(seed: int, kind: Kind = "autocross") -> Track:
-    """A closed FS-rule :class:`Track` from ``seed``: the same segments on every machine."""
+    """A closed :class:`Track` from ``seed`` (FS rules for the FS kinds; ``"open"``: see ``RULES``): the
+    same segments on every machine."""
     return generate_layout(seed, kind).track
 
 
@@ -685,13 +688,13 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
     if path.suffix in (".yaml", ".yml"):
         import yaml
 
-        text = f"# generated FS layout; track width {width:g} m\n"
+        text = f"# generated layout; track width {width:g} m\n"
         text += yaml.safe_dump(header, sort_keys=False)
         text += "segments:\n" + "".join(
             "  - {" + ", ".join(f"{k}: {_yaml_scalar(v)}" for k, v in seg.items()) + "}\n" for seg in segs)
         path.write_text(text)
     elif path.suffix == ".toml":
-        lines = [f"# generated FS layout; track width {width:g} m"]
+        lines = [f"# generated layout; track width {width:g} m"]
         lines += [f"{k} = {_toml_value(v)}" for k, v in header.items()]
         for seg in segs:
             lines.append("\n[[segments]]")
