@@ -373,9 +373,6 @@ class LapEngine:
         self.obs_dim = lay.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \
             + int(config.privileged_qss) + self.n_vehicle_obs + int(config.braking_lookahead) \
             + int(config.throttle_lookahead)
-        self.section_names = first.section_names
-        self.piece_section = first.piece_section
-        self.piece_cap_list = first.piece_cap_list
 
     # -- the track distribution ---------------------------------------------
     def _entry(self, track: Track, vehicle: VehicleParams | None = None) -> TrackEntry:

@@ -51,10 +51,8 @@ class TrackEntry:
     qss_v: np.ndarray  # QSS speed [m/s], the same two tables
     brake_env_v: np.ndarray  # braking envelope [m/s] (the lower of the two laps')
     vehicle: VehicleParams | None = None  # the car the QSS was solved for (a variant, when randomised)
-    section_names: list[str] = field(default_factory=list)
-    piece_section: list[int] = field(default_factory=list)
-    piece_cap_list: list[float] = field(default_factory=list)
-    piece_section_name: list[str] = field(default_factory=list)  # each piece's section name
+    piece_cap_list: list[float] = field(default_factory=list)  # each piece's cap [m/s] (the step's info)
+    piece_section_name: list[str] = field(default_factory=list)  # each piece's section name (the same)
     # preview tables (sim.preview), built on first use per (preview distances, speed scale)
     preview_tables: dict[tuple, PreviewTable] = field(default_factory=dict)
 
@@ -151,8 +149,6 @@ def prepare_track(key: tuple, make_track: Callable[[], Track], vehicle: VehicleP
         brake_env_v=np.ascontiguousarray(np.minimum(qss.v_brake_envelope_m_s, later.v_brake_envelope_m_s),
                                          dtype=float),
         vehicle=vehicle,
-        section_names=[sec.name for sec in track.sections],
-        piece_section=np.asarray(track.piece_section).tolist(),
         piece_cap_list=np.asarray(qss.piece_caps_m_s, dtype=float).tolist(),
         piece_section_name=[track.sections[k].name for k in np.asarray(track.piece_section).tolist()],
     )
