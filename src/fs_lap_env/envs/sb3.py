@@ -13,7 +13,8 @@ from fs_lap_env.envs._sb3_base import BatchedSB3VecEnv
 from fs_lap_env.models.track import Track
 from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim.batch import CarBatch
-from fs_lap_env.sim.engine import DEFAULT_DT_S, DEFAULT_PREVIEW_M, DEFAULT_SUBSTEPS, LapConfig, LapEngine
+from fs_lap_env.sim.engine import (DEFAULT_DT_S, DEFAULT_PREVIEW_M, DEFAULT_SUBSTEPS, LapConfig, LapEngine,
+                                  TrackKind)
 from fs_lap_env.sim.layout import SLIDE_LOSS
 
 
@@ -34,7 +35,7 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
     def __init__(self, num_envs: int = 16, seed: int | None = None, *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
             track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross",
+            track_kind: TrackKind = "autocross",
             vehicle: str | Path | VehicleParams = "ojaswat2020",
             dt_s: float = DEFAULT_DT_S,
             substeps: int = DEFAULT_SUBSTEPS,

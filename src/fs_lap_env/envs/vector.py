@@ -28,6 +28,7 @@ from fs_lap_env.sim.engine import (
     DEFAULT_SUBSTEPS,
     LapConfig,
     LapEngine,
+    TrackKind,
     lap_summaries,
     pedal_actions_f32,
 )
@@ -51,7 +52,7 @@ class FSLapVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
             track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross",
+            track_kind: TrackKind = "autocross",
             vehicle: str | Path | VehicleParams = "ojaswat2020",
             dt_s: float = DEFAULT_DT_S,
             substeps: int = DEFAULT_SUBSTEPS,

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from fs_lap_env.errors import InputError, format_pydantic_error
 from fs_lap_env.models.track import Track, load_track
-from fs_lap_env.models.track_gen import KINDS as TRACK_KINDS
+from fs_lap_env.models.track_gen import FS_KINDS, KINDS as TRACK_KINDS
 from fs_lap_env.models.track_gen import generate_track
 from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, load_vehicle
 from fs_lap_env.sim import layout as lay
@@ -51,6 +51,9 @@ PREVIEW_MAX_M = 1000.0  # farthest preview distance [m] (bounds the work per ste
 PREVIEW_MAX_POINTS = 64
 TIME_LIMIT_FACTOR_MAX = 100.0
 VARIATION_MAX = 0.5  # largest relative range of a randomised vehicle parameter
+
+#: ``track_kind``'s values: a generator kind (``track_gen.KINDS``) or a mix of them (``generated_kind``).
+TrackKind = Literal["autocross", "endurance", "open", "mixed", "mixed_open"]
 
 # The allowed values of every LapConfig field, as its errors state them.
 ALLOWED = {
@@ -127,7 +130,7 @@ class LapConfig(BaseModel):
     slide_loss: _Number = Field(lay.SLIDE_LOSS, ge=0.0, le=10.0)
     qss_resolution_m: _Number = Field(0.05, ge=0.001, le=10.0)
     track_seeds: tuple[int, int] = (0, 100_000)
-    track_kind: Literal["autocross", "endurance", "open", "mixed", "mixed_open"] = "autocross"
+    track_kind: TrackKind = "autocross"
     vehicle_randomisation: dict[str, _Number] | None = None
     observe_vehicle: bool = False
     braking_lookahead: bool = False
@@ -285,7 +288,7 @@ def generated_kind(seed: int, track_kind: str) -> str:
     even seeds and endurance on odd ones, for ``"mixed_open"`` autocross, endurance and open
     (``track_gen.RULES``) by ``seed % 3``."""
     if track_kind == "mixed":
-        return TRACK_KINDS[seed % 2]
+        return FS_KINDS[seed % 2]
     if track_kind == "mixed_open":
         return TRACK_KINDS[seed % 3]
     return track_kind
