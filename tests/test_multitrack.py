@@ -97,6 +97,7 @@ def test_mixed_open_draws_the_kind_by_seed_mod_3():
     with pytest.raises(InputError, match="mixed_open"):
         FSLapEnv(track="generated", track_kind="mixed_opne")
 
+
 def _run(env, actions):
     out = []
     obs, _ = env.reset(seed=3)
