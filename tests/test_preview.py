@@ -65,14 +65,19 @@ ENGINES: dict[str, LapEngine] = {}
 
 
 def engine_for(name: str) -> LapEngine:
+    """The engine of track ``name`` (``+exact``: the consistent car, whose braking rises with downforce,
+    with ``exact_braking_need``)."""
     if name not in ENGINES:
-        track = SHORT_TRACK if name == "short" else name
+        track, _, exact = name.partition("+")
+        track = SHORT_TRACK if track == "short" else track
+        car = {"vehicle": "ojaswat2020_consistent", "exact_braking_need": True} if exact else {}
         ENGINES[name] = LapEngine(LapConfig(track=track, observe_lap_fraction=True, privileged_qss=True,
-                                            braking_lookahead=True, throttle_lookahead=True))
+                                            braking_lookahead=True, throttle_lookahead=True, **car))
     return ENGINES[name]
 
 
-@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration", "skidpad"])
+@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration", "skidpad", "fb2020_endurance+exact",
+                                  "short+exact", "skidpad+exact"])
 def test_tables_equal_the_walk_at_random_states(name):
     engine = engine_for(name)
     rng = np.random.default_rng(1)
@@ -82,13 +87,13 @@ def test_tables_equal_the_walk_at_random_states(name):
     v = rng.uniform(0.0, 1.4, n) * engine.v_scale
     walked, tabled, hits = observe_both(engine, rows_at(engine, pos, v))
     np.testing.assert_array_equal(walked, tabled)
-    if name == "skidpad":  # 2 × its length is under the 150 m preview: no table, the walk decides
+    if name.startswith("skidpad"):  # 2 × its length is under the 150 m preview: no table, the walk decides
         assert not hits.any()
     else:
         assert hits.mean() > 0.99
 
 
-@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration"])
+@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration", "fb2020_endurance+exact"])
 def test_tables_equal_the_walk_on_and_around_every_breakpoint(name):
     engine = engine_for(name)
     t = engine.layout
@@ -106,7 +111,7 @@ def test_tables_equal_the_walk_on_and_around_every_breakpoint(name):
 
 @settings(max_examples=60, deadline=None)
 @given(s_frac=st.floats(0.0, 0.999999), v_frac=st.floats(0.0, 1.5), which=st.sampled_from(["fb2020_endurance",
-                                                                                          "short"]))
+                                                                                          "short", "short+exact"]))
 def test_tables_equal_the_walk_property(s_frac, v_frac, which):
     engine = engine_for(which)
     walked, tabled, _ = observe_both(engine, rows_at(engine, np.array([s_frac * engine.track.length_m]),

@@ -73,7 +73,7 @@ class FSLapEnv(gym.Env):
     | 0 | speed v / v_top | 0 | 2 |
     | 1 | corner cap here v_lim / v_top (flat out reads 1.5) | 0 | 1.5 |
     | 2 | margin to the cap 10 (v_lim − v) / v_lim, clipped (−0.1: 1 % over the cap) | −1 | 1 |
-    | 3 | braking need: max over caps ahead of (v² − v_lim²) / (2 d a⁻(v)), 1 = brake fully now | 0 | 3 |
+    | 3 | braking need: max over caps ahead of (v² − v_lim²) / (2 d a⁻(v)), 1 = brake fully now (†) | 0 | 3 |
     | 4 | gear / number of gears | 0 | 1 |
     | 5… | preview: lowest cap in each interval (d_{k−1}, d_k] ahead, d = preview_m | 0 | 1.5 |
     | opt | lap fraction s / L (``observe_lap_fraction``) | 0 | 1 |
@@ -81,6 +81,9 @@ class FSLapEnv(gym.Env):
     | opt | each randomised factor f as (f − 1) / r (``observe_vehicle``; ``RANDOMISABLE`` order) | −1 | 1 |
     | opt | braking need one step ahead: as 3 with d − v·dt for d (``braking_lookahead``) | 0 | 3 |
     | opt | the same after a full-throttle step (speed v + a⁺·dt; ``throttle_lookahead``) | 0 | 3 |
+
+    (†) With ``exact_braking_need`` each need is × ``brake_distance_factor``: the full-braking distance
+    of a straight from v to v_lim, ∫ u / a⁻(u, 0) du, over (v² − v_lim²) / (2 a⁻(v, 0)).
 
     The preview takes the minimum over each interval, so a short corner cannot fall between
     two preview points. Nothing is track-specific by default, so a policy can be tried on a
@@ -214,6 +217,7 @@ class FSLapEnv(gym.Env):
     | observe_vehicle | False | append the episode's vehicle factors (needs vehicle_randomisation) |
     | braking_lookahead | False | append the braking need one control step ahead |
     | throttle_lookahead | False | append the braking need after one full-throttle step |
+    | exact_braking_need | False | braking needs by a straight's full-braking distance (a⁻ rises with v) |
     | render_mode | None | "rgb_array" or "human" |
 
     The arguments are ``fs_lap_env.sim.engine.LapConfig``'s fields, validated before any QSS
@@ -238,6 +242,11 @@ class FSLapEnv(gym.Env):
       (a braking distance under one step), where generalists overshot caps by 2–4 %; this tells the
       policy one step early. ``throttle_lookahead`` (opt-in) appends the same need after one
       full-throttle step (where flooring it now would leave the car). Dynamics and reward unchanged.
+      ``exact_braking_need`` (opt-in; shape unchanged) multiplies every braking need (index 3 and
+      the lookaheads) by the ratio of the full-braking distance from v to the cap on a straight,
+      ∫ u / a⁻(u, 0) du, to (v² − cap²) / (2 a⁻(v, 0)): a car with downforce brakes harder at speed,
+      so a⁻(v) held constant under-reads the distance (on fb2020, 0.76 where the consistent car
+      must already brake fully) and 1 is then the braking envelope of a straight.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -270,6 +279,7 @@ class FSLapEnv(gym.Env):
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
             throttle_lookahead: bool = False,
+            exact_braking_need: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
@@ -473,6 +483,7 @@ class FSLapDiscreteEnv(FSLapEnv):
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
             throttle_lookahead: bool = False,
+            exact_braking_need: bool = False,
             **unknown: Any
             ):
         arguments = locals()

@@ -60,6 +60,7 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
             throttle_lookahead: bool = False,
+            exact_braking_need: bool = False,
             **unknown: Any
             ):
         self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))

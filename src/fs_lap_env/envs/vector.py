@@ -77,6 +77,7 @@ class FSLapVectorEnv(VectorEnv):
             observe_vehicle: bool = False,
             braking_lookahead: bool = False,
             throttle_lookahead: bool = False,
+            exact_braking_need: bool = False,
             **unknown: Any
             ):
         if render_mode is not None:

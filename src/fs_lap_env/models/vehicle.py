@@ -362,6 +362,30 @@ def decel_max(v: float, kappa: float, p: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def straight_brake_coeffs(p: np.ndarray) -> tuple[float, float]:
+    """(A, K) of full braking on a straight, a⁻(u, 0) = A + K u² [m/s², 1/m]: grip μ N and
+    rolling c_r N with N = m g + ½ρClA u², plus drag ½ρCdA u², over m; a constant brake gives
+    (a⁻, 0)."""
+    if p[P_BRAKE_CONST] > 0.0:
+        return p[P_BRAKE_CONST], 0.0
+    c = p[P_MU] + p[P_C_ROLL]
+    return c * p[P_G], (c * p[P_Q_LIFT] + p[P_Q_DRAG]) / p[P_MASS]
+
+
+@njit(cache=True, inline="always")
+def brake_distance_factor(v: float, v_end: float, a0: float, k: float) -> float:
+    """The full-braking distance on a straight from v down to v_end < v [m/s], ∫ u / (A + K u²) du
+    = ln((A + K v²) / (A + K v_end²)) / (2K), over (v² − v_end²) / (2 a⁻(v)), the distance at the
+    deceleration a⁻(v) = A + K v² held constant: (1 + x) ln(1 + x) / x with x = K (v² − v_end²) /
+    (A + K v_end²) (``straight_brake_coeffs``). ≥ 1 (downforce and drag brake harder at speed, so a
+    braking run from v lasts longer than a⁻(v) alone says); 1 when K = 0 or v ≤ v_end."""
+    x = k * (v * v - v_end * v_end) / (a0 + k * v_end * v_end)
+    if not x > 0.0:
+        return 1.0
+    return (1.0 + x) * math.log1p(x) / x
+
+
+@njit(cache=True, inline="always")
 def coast_decel(v: float, p: np.ndarray) -> float:
     """Deceleration with the pedal at 0 (drag + rolling; no engine braking) [m/s²]."""
     return resistance_force(v, p) / p[P_MASS]

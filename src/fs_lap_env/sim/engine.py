@@ -90,6 +90,7 @@ ALLOWED = {
     "observe_vehicle": "True or False (True needs vehicle_randomisation)",
     "braking_lookahead": "True or False",
     "throttle_lookahead": "True or False",
+    "exact_braking_need": "True or False",
 }
 
 _Number = Annotated[float, Field(allow_inf_nan=False)]
@@ -135,6 +136,7 @@ class LapConfig(BaseModel):
     observe_vehicle: bool = False
     braking_lookahead: bool = False
     throttle_lookahead: bool = False
+    exact_braking_need: bool = False
 
     _track: Track | None = PrivateAttr(None)
     _tracks: list = PrivateAttr(default_factory=list)
@@ -371,6 +373,7 @@ class LapEngine:
         cfg[lay.CF_VEHICLE_OBS] = self.n_vehicle_obs
         cfg[lay.CF_LOOKAHEAD] = float(config.braking_lookahead)
         cfg[lay.CF_THROTTLE_LOOK] = float(config.throttle_lookahead)
+        cfg[lay.CF_EXACT_NEED] = float(config.exact_braking_need)
         cfg.flags.writeable = False
         self.cfg = cfg
         self.obs_dim = lay.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \

@@ -119,7 +119,8 @@ CF_PROGRESS_RATE = 18  # progress_reward="distance": QSS time of the run / its d
 CF_VEHICLE_OBS = 19  # observed vehicle factors (0 unless observe_vehicle): columns ST_VEHICLE0 …
 CF_LOOKAHEAD = 20  # 1.0: observe the braking need one control step ahead (braking_lookahead)
 CF_THROTTLE_LOOK = 21  # 1.0: observe the braking need after one full-throttle step (throttle_lookahead; last)
-N_CFG = 22
+CF_EXACT_NEED = 22  # 1.0: braking need by the straight's full-braking distance (exact_braking_need)
+N_CFG = 23
 
 CAP_CLIP = 1.5  # caps observed up to 1.5 × v_scale (flat-out pieces read 1.5)
 NEED_CLIP = 3.0  # braking need observed up to 3 (× full braking)

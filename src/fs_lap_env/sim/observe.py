@@ -16,11 +16,19 @@ import math
 import numpy as np
 from numba import njit
 
-from fs_lap_env.models.vehicle import P_NGEARS, accel_max, decel_max, gear_index
+from fs_lap_env.models.vehicle import (
+    P_NGEARS,
+    accel_max,
+    brake_distance_factor,
+    decel_max,
+    gear_index,
+    straight_brake_coeffs,
+)
 from fs_lap_env.sim.layout import (
     next_piece,
     CAP_CLIP,
     CF_DT,
+    CF_EXACT_NEED,
     CF_LAPFRAC,
     CF_LOOKAHEAD,
     CF_THROTTLE_LOOK,
@@ -55,15 +63,39 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     i = int(states[b, ST_PIECE])
     v = states[b, ST_V]
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
-    need = _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs)
+    brake_a0, brake_k = need_coeffs(cfg, p)
+    need = _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m,
+                         obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
     if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
-        _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p,
-                            obs)
+        _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa,
+                            piece_cap, preview_m, p, obs)
 
 
 @njit(cache=True, inline="always")
-def _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p, obs):
+def need_coeffs(cfg, p):
+    """(A, K) of the car's straight-line full braking a⁻(u, 0) = A + K u² for the braking need
+    (``exact_braking_need``); K = 0 leaves the need at a⁻(v) held constant (the default)."""
+    if cfg[CF_EXACT_NEED] > 0.5:
+        return straight_brake_coeffs(p)
+    return 1.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def braking_need(v, cap, d, inv_brake, brake_a0, brake_k):
+    """The braking need of a piece of cap ``cap`` at distance ``d`` > 0 ahead for a car at v > cap:
+    (v² − cap²) / (2 d a⁻(v, κ here)), × ``brake_distance_factor`` when K > 0
+    (``exact_braking_need``: the full-braking distance of a straight with a⁻ rising with speed, so
+    1 is the braking envelope of a straight). Called only where d > 0 and v > cap."""
+    nd = (v * v - cap * cap) * inv_brake / (2.0 * d)
+    if brake_k > 0.0:
+        nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
+    return nd
+
+
+@njit(cache=True, inline="always")
+def _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa, piece_cap,
+                        preview_m, p, obs):
     """The opt-in last values: the braking need one step ahead at the current speed
     (``braking_lookahead``), then after one full-throttle step (``throttle_lookahead``: the speed
     v1 = v + a⁺(v)·dt and the distance ½ (v + v1)·dt a full-throttle step would reach), each by
@@ -75,18 +107,19 @@ def _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, p
     dt = cfg[CF_DT]
     dmax = preview_m[preview_m.shape[0] - 1]
     if cfg[CF_LOOKAHEAD] > 0.5:
-        obs[b, col] = lookahead_need(states, b, v, i, inv_brake, v * dt, piece_s, piece_cap, dmax)
+        obs[b, col] = lookahead_need(states, b, v, i, inv_brake, brake_a0, brake_k, v * dt, piece_s,
+                                     piece_cap, dmax)
         col += 1
     if cfg[CF_THROTTLE_LOOK] > 0.5:
         v1 = v + accel_max(v, piece_kappa[i], p) * dt
         if v1 < 0.0:
             v1 = 0.0
-        obs[b, col] = lookahead_need(states, b, v1, i, 1.0 / decel_max(v1, piece_kappa[i], p),
-                                     0.5 * (v + v1) * dt, piece_s, piece_cap, dmax)
+        obs[b, col] = lookahead_need(states, b, v1, i, 1.0 / decel_max(v1, piece_kappa[i], p), brake_a0,
+                                     brake_k, 0.5 * (v + v1) * dt, piece_s, piece_cap, dmax)
 
 
 @njit(cache=True, inline="always")
-def lookahead_need(states, b, v, i, inv_brake, look_m, piece_s, piece_cap, dmax):
+def lookahead_need(states, b, v, i, inv_brake, brake_a0, brake_k, look_m, piece_s, piece_cap, dmax):
     """The braking need one control step ahead (``braking_lookahead``): max over the pieces ahead
     (0 < d ≤ ``dmax``) slower than v of (v² − cap²) / (2 (d − ``look_m``) a⁻(v)), ``look_m`` = v·dt
     the distance a step at the current speed covers; ``NEED_CLIP`` when such a piece starts within
@@ -115,7 +148,7 @@ def lookahead_need(states, b, v, i, inv_brake, look_m, piece_s, piece_cap, dmax)
             d = start_rel - look_m
             if d <= 0.0:
                 return NEED_CLIP
-            nd = (v * v - cap * cap) * inv_brake / (2.0 * d)
+            nd = braking_need(v, cap, d, inv_brake, brake_a0, brake_k)
             if nd > need:
                 need = nd
         j, offset, more = next_piece(j, offset, p0, p1, closed, length)
@@ -153,9 +186,11 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
     v = states[b, ST_V]
     pos = states[b, ST_POS]
     inv_brake = 1.0 / decel_max(v, piece_kappa[i], p)
+    brake_a0, brake_k = need_coeffs(cfg, p)
     q = table_segment(pos, i, piece_s, pv_piece, pv_bucket, pv_seg)
     if q < 0:
-        need = _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs)
+        need = _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
+                             preview_m, obs)
     else:
         for k in range(preview_m.shape[0]):
             obs[b, N_BASE_OBS + k] = pv_seg_obs[q, k]
@@ -165,16 +200,18 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
             cap = pv_cand[c, 1]
             start_rel = pv_cand[c, 0] - pos
             nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
+            if brake_k > 0.0 and start_rel > 0.0 and v > cap:
+                nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
             if start_rel > 0.0 and v > cap and nd > need:
                 need = nd
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
     if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
-        _observe_lookaheads(states, b, cfg, v, i, inv_brake, piece_s, piece_kappa, piece_cap, preview_m, p,
-                            obs)
+        _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa,
+                            piece_cap, preview_m, p, obs)
 
 
 @njit(cache=True, inline="always")
-def _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m, obs):
+def _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m, obs):
     """The preview minima into ``obs[b]`` and the braking need (returned), by one walk over the
     pieces ahead merged with the preview intervals (each piece updates only the contiguous run
     of intervals it overlaps)."""
@@ -196,8 +233,8 @@ def _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m,
     if closed and dmax > 2.0 * length:
         # A preview longer than two laps would walk dmax / L laps (a preview of 1e15 m never
         # returned): the caps repeat every lap, so walk two laps with the intervals shifted.
-        return _preview_periodic(pos, v, i, inv_brake, length, p0, p1, piece_s, piece_cap, preview_m, inv_vs,
-                                 b, obs)
+        return _preview_periodic(pos, v, i, inv_brake, brake_a0, brake_k, length, p0, p1, piece_s, piece_cap,
+                                 preview_m, inv_vs, b, obs)
     j = i
     offset = 0.0
     k_first = 0
@@ -211,6 +248,8 @@ def _preview_walk(states, b, v, i, inv_brake, vs, piece_s, piece_cap, preview_m,
         k_first = fold_cap_into_preview(preview_m, start_rel, end_rel, cap_obs, k_first, obs, b, N_BASE_OBS)
         # Braking need of a slower piece ahead (computed always, used only then: no branch).
         nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
+        if brake_k > 0.0 and start_rel > 0.0 and v > cap:
+            nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
         if start_rel > 0.0 and v > cap and nd > need:
             need = nd
         j, offset, more = next_piece(j, offset, p0, p1, closed, length)
@@ -250,7 +289,8 @@ def _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qs
 
 
 @njit(cache=True, inline="always")
-def _preview_periodic(pos, v, i, inv_brake, length, p0, p1, piece_s, piece_cap, preview_m, inv_vs, b, obs):
+def _preview_periodic(pos, v, i, inv_brake, brake_a0, brake_k, length, p0, p1, piece_s, piece_cap, preview_m,
+                      inv_vs, b, obs):
     """The preview minima and braking need on a closed track for a preview longer than two laps,
     in O(pieces × intervals) whatever the distances: interval (lo, hi] ahead holds every cap
     when hi − lo ≥ L, else the caps of (lo − nL, hi − nL] with n = ⌊lo / L⌋, inside two laps.
@@ -277,7 +317,7 @@ def _preview_periodic(pos, v, i, inv_brake, length, p0, p1, piece_s, piece_cap, 
             if meets:
                 obs[b, N_BASE_OBS + k] = min(obs[b, N_BASE_OBS + k], cap_obs)
         if start_rel > 0.0 and start_rel <= length and v > cap:
-            nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
+            nd = braking_need(v, cap, start_rel, inv_brake, brake_a0, brake_k)
             if nd > need:
                 need = nd
         j += 1
