@@ -31,6 +31,14 @@ def test_heldout_suite_is_fixed_and_disjoint_from_training_and_validation_seeds(
         bm.suite_tracks("nope")
 
 
+def test_open_suite_is_open_tracks_from_held_out_seeds():
+    tracks = bm.suite_tracks("open-heldout-v1")
+    assert len(tracks) == 20 and all(t.generated and t.kind == "open" for t in tracks)
+    assert min(t.seed for t in tracks) >= bm.HELDOUT_FIRST_SEED
+    track = tracks[0].load()
+    assert track.closed and 1500.0 <= track.length_m <= 4000.0
+
+
 @pytest.mark.parametrize("n", [4, 7, 8, 13, 40])
 def test_iqm_is_the_25_percent_trimmed_mean(n):
     x = np.random.default_rng(n).normal(1.0, 0.1, n)

@@ -136,7 +136,8 @@ def test_the_flag_changes_the_needs_only():
 def test_a_constant_brake_gives_the_default_need_bit_for_bit():
     """The paper's car brakes at a constant deceleration: the factor is 1."""
     plain = FSLapEnv(track="fb2020_endurance", random_start=True, braking_lookahead=True)
-    exact = FSLapEnv(track="fb2020_endurance", random_start=True, braking_lookahead=True, exact_braking_need=True)
+    exact = FSLapEnv(track="fb2020_endurance", random_start=True, braking_lookahead=True,
+                     exact_braking_need=True)
     o0, _ = plain.reset(seed=8)
     o1, _ = exact.reset(seed=8)
     for _ in range(300):

@@ -76,8 +76,8 @@ def engine_for(name: str) -> LapEngine:
     return ENGINES[name]
 
 
-@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration", "skidpad", "fb2020_endurance+exact",
-                                  "short+exact", "skidpad+exact"])
+@pytest.mark.parametrize("name", ["fb2020_endurance", "short", "acceleration", "skidpad",
+                                  "fb2020_endurance+exact", "short+exact", "skidpad+exact"])
 def test_tables_equal_the_walk_at_random_states(name):
     engine = engine_for(name)
     rng = np.random.default_rng(1)
@@ -110,8 +110,8 @@ def test_tables_equal_the_walk_on_and_around_every_breakpoint(name):
 
 
 @settings(max_examples=60, deadline=None)
-@given(s_frac=st.floats(0.0, 0.999999), v_frac=st.floats(0.0, 1.5), which=st.sampled_from(["fb2020_endurance",
-                                                                                          "short", "short+exact"]))
+@given(s_frac=st.floats(0.0, 0.999999), v_frac=st.floats(0.0, 1.5),
+       which=st.sampled_from(["fb2020_endurance", "short", "short+exact"]))
 def test_tables_equal_the_walk_property(s_frac, v_frac, which):
     engine = engine_for(which)
     walked, tabled, _ = observe_both(engine, rows_at(engine, np.array([s_frac * engine.track.length_m]),

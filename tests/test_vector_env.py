@@ -238,8 +238,9 @@ def test_record_episode_statistics_matches_the_episode():
     {"track": SMALL_TRACK, "random_start": True, "observe_vehicle": True,
      "vehicle_randomisation": {"mass": 0.15, "cl_a": 0.2, "cd_a": 0.2, "mu": 0.1, "torque": 0.2}},
     {"track": SMALL_TRACK, "random_start": True, "braking_lookahead": True},
-    {"track": SMALL_TRACK, "random_start": True, "vehicle": "ojaswat2020_consistent", "braking_lookahead": True,
-     "throttle_lookahead": True, "exact_braking_need": True, "vehicle_randomisation": {"cl_a": 0.2, "mu": 0.1}},
+    {"track": SMALL_TRACK, "random_start": True, "vehicle": "ojaswat2020_consistent",
+     "braking_lookahead": True, "throttle_lookahead": True, "exact_braking_need": True,
+     "vehicle_randomisation": {"cl_a": 0.2, "mu": 0.1}},
 ], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised", "small-v1", "small-exact-need"])
 def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
     seed, steps = 100, 450

@@ -70,6 +70,10 @@ SUITES: dict[str, tuple[str, Callable[[], list[SuiteTrack]]]] = {
                              lambda: _generated(HELDOUT_FIRST_SEED, 60)),
     "validation-v1": ("12 generated validation tracks, seeds 100 000…100 011 (checkpoint selection)",
                       lambda: _generated(VALIDATION_SEEDS[0], 12)),
+    "open-heldout-v1": ("20 generated open tracks (kind 'open', not FS rules: straights to 450 m, 40+ m/s), "
+                        "seeds 1 000 000…1 000 019: braking from speed, beyond the FS suites",
+                        lambda: [SuiteTrack(f"gen_open_{s}", s, "open")
+                                 for s in range(HELDOUT_FIRST_SEED, HELDOUT_FIRST_SEED + 20)]),
     "smoke": ("3 generated tracks (seeds 1 100 000…1 100 002) and the skidpad: a quick check",
               lambda: _generated(1_100_000, 3) + [SuiteTrack("skidpad")]),
 }
