@@ -2,7 +2,8 @@
 corner piece (radius, start, cap), the speed and excess, and the agent's last steps (speed, pedal,
 braking need and margin as observed after each step).
 
-    PYTHONPATH=src python scripts/crash_report.py agents/generalist_consistent [--suite validation-v1]
+    PYTHONPATH=src python scripts/crash_report.py agents/generalist_consistent [--suite validation-v1] \
+        [--tracks fb2020_endurance generated_7km]
 """
 
 from __future__ import annotations
@@ -22,11 +23,14 @@ def main() -> None:
     ap.add_argument("agent")
     ap.add_argument("--suite", default="validation-v1")
     ap.add_argument("--last", type=int, default=8, help="steps shown before each crash")
+    ap.add_argument("--tracks", nargs="+", help="only these tracks of the suite (names as the benchmark prints)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     make, kwargs, label = _driver_factory(args.agent, None, None)
     kwargs = {k: v for k, v in kwargs.items() if k not in ("track", "track_seeds", "track_kind")}
     for st in suite_tracks(args.suite):
+        if args.tracks and st.name not in args.tracks:
+            continue
         env = FSLapEnv(track=st.load(), **kwargs)
         model = make(env)
         obs, _ = env.reset(seed=0)
