@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument("agent")
     ap.add_argument("--suite", default="validation-v1")
     ap.add_argument("--last", type=int, default=8, help="steps shown before each crash")
-    ap.add_argument("--tracks", nargs="+", help="only these tracks of the suite (names as the benchmark prints)")
+    ap.add_argument("--tracks", nargs="+", help="only these tracks (benchmark names)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     make, kwargs, label = _driver_factory(args.agent, None, None)

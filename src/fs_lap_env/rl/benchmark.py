@@ -74,6 +74,10 @@ SUITES: dict[str, tuple[str, Callable[[], list[SuiteTrack]]]] = {
                         "seeds 1 000 000…1 000 019: braking from speed, beyond the FS suites",
                         lambda: [SuiteTrack(f"gen_open_{s}", s, "open")
                                  for s in range(HELDOUT_FIRST_SEED, HELDOUT_FIRST_SEED + 20)]),
+    "validation-open-v1": ("6 generated open validation tracks, seeds 100 000…100 005 (kind 'open'; "
+                           "checkpoint selection with validation-v1: braking from 40+ m/s)",
+                           lambda: [SuiteTrack(f"gen_open_{s}", s, "open")
+                                    for s in range(VALIDATION_SEEDS[0], VALIDATION_SEEDS[0] + 6)]),
     "smoke": ("3 generated tracks (seeds 1 100 000…1 100 002) and the skidpad: a quick check",
               lambda: _generated(1_100_000, 3) + [SuiteTrack("skidpad")]),
 }

@@ -13,8 +13,9 @@ does depend on the speed, but only the pieces whose cap is lower than every cap 
 and them (the running minima of the walk, its *candidates*) can hold the maximum: a later piece
 with a cap as high as an earlier one's has a larger d and a smaller v² − cap², and both
 roundings are monotone, so its value is never larger (with ``exact_braking_need`` the need's factor,
-``vehicle.brake_distance_factor``, also falls as the cap rises, so the same pieces hold it). The kernel evaluates the need over the
-segment's candidates with the walk's very operations, so the maximum is the walk's bit for bit.
+``vehicle.brake_distance_factor``, also falls as the cap rises, so the same pieces hold it). The
+kernel evaluates the need over the segment's candidates with the walk's very operations, so the
+maximum is the walk's bit for bit.
 
 A look-up (``observe.table_segment``) finds the car's segment in its piece (``ST_PIECE``)
 through a few uniform buckets per piece, and takes the table only when the position lies more
