@@ -1,4 +1,4 @@
-# Fine-tuning the generalist (agents/generalist_consistent) on fb2020_endurance for 200 k steps, to
+# Fine-tuning the generalist (agents/generalist_consistent, v10) on fb2020_endurance for 200 k steps, to
 # compare with the specialist agents/fb2020_consistent (2 M steps from scratch). The specialist's own
 # training settings (agents/ppo_fb2020_consistent.yml: random starts, penalised overspeed, stall rule,
 # action gain 2), lr 3e-4; evaluation as the specialist's.
@@ -28,6 +28,7 @@ fs_lap_env:
     action_gain: 2.0
     braking_lookahead: true  # the generalist's observation (its policy takes it)
     throttle_lookahead: true
+    exact_braking_need: true
     slide_loss: 0.0
   eval_kwargs: {overspeed: terminate, stall_fraction: 0.0, slide_loss: 2.0}
   seed: 0
