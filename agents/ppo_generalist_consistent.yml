@@ -2,7 +2,7 @@
 # (ppo_generalist_consistent_phase1.yml), overspeed terminates at a 1 % tolerance (half the evaluation's),
 # overspeed weight 2 s per m/s, standard slide, the same tracks (mixed_open), starts and observation
 # (braking_lookahead, throttle_lookahead, exact_braking_need), 2 M steps, checkpoints every 250 k.
-# Selection (scripts/select_generalist.py --suites validation-v1 validation-open-v1, rule v2): over every
+# Selection (scripts/select_generalist.py --suites validation-v1,validation-open-v1, rule v2): over every
 # checkpoint of every seed, the highest finish rate on the 12 FS validation tracks 100 000…100 011 and the
 # 6 open validation tracks 100 000…100 005 together, then the lowest mean ratio to QSS (never the held-out
 # suites). Same content as agents/ablations/ppo_generalist_v10_consistent.yml (the file the shipped runs

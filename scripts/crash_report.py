@@ -25,6 +25,10 @@ def main() -> None:
     ap.add_argument("--last", type=int, default=8, help="steps shown before each crash")
     ap.add_argument("--tracks", nargs="+", help="only these tracks (benchmark names)")
     args = ap.parse_args()
+    if args.tracks:
+        unknown = set(args.tracks) - {st.name for st in suite_tracks(args.suite)}
+        if unknown:
+            ap.error(f"--tracks: not in suite {args.suite}: {', '.join(sorted(unknown))}")
     torch.set_num_threads(1)
     make, kwargs, label = _driver_factory(args.agent, None, None)
     kwargs = {k: v for k, v in kwargs.items() if k not in ("track", "track_seeds", "track_kind")}

@@ -11,7 +11,7 @@ The held-out suite is never used. Writes RUN_DIR/validation.json for each run an
 winner: model.zip, record.json (the run's record plus ``selection`` and ``evaluation``: the
 validation summary), eval.csv.
 
-``--suites validation-v1 validation-open-v1`` (rule v2, docs/generalisation.md) drives both suites
+``--suites validation-v1,validation-open-v1`` (rule v2, docs/generalisation.md) drives both suites
 and ranks by the finish rate and mean ratio over all their tracks together (each suite's results
 cached in RUN_DIR: validation.json for validation-v1, validation_<suite>.json for others).
 """
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from fs_lap_env.errors import InputError
 from fs_lap_env.report.analysis import finite_json
 from fs_lap_env.rl.benchmark import run_benchmark, suite_tracks
 
@@ -47,10 +48,17 @@ def main() -> None:
     ap.add_argument("--config", required=True)
     ap.add_argument("--min-steps", type=int, default=0, help="skip checkpoints before this step count")
     ap.add_argument("--per-run-to", help="also write each run's own pick as an agent folder here (RUN_NAME/)")
-    ap.add_argument("--suites", nargs="+", default=["validation-v1"],
-                    help="validation suites, ranked over all their tracks together")
+    ap.add_argument("--suites", default="validation-v1",
+                    help="comma-separated validation suites, ranked over all their tracks together "
+                         "(e.g. validation-v1,validation-open-v1)")
     ap.add_argument("runs", nargs="+")
     args = ap.parse_args()
+    args.suites = [s.strip() for s in args.suites.split(",") if s.strip()]
+    for s in args.suites:
+        try:
+            suite_tracks(s)
+        except InputError as exc:
+            ap.error(str(exc))
     torch.set_num_threads(1)
     table = []
     for run in map(Path, args.runs):

@@ -31,12 +31,14 @@ def test_heldout_suite_is_fixed_and_disjoint_from_training_and_validation_seeds(
         bm.suite_tracks("nope")
 
 
-def test_open_suite_is_open_tracks_from_held_out_seeds():
-    tracks = bm.suite_tracks("open-heldout-v1")
-    assert len(tracks) == 20 and all(t.generated and t.kind == "open" for t in tracks)
-    assert min(t.seed for t in tracks) >= bm.HELDOUT_FIRST_SEED
-    track = tracks[0].load()
-    assert track.closed and 1500.0 <= track.length_m <= 4000.0
+def test_open_suites_are_open_tracks_from_held_out_and_validation_seeds():
+    held_out, validation = bm.suite_tracks("open-heldout-v1"), bm.suite_tracks("validation-open-v1")
+    assert len(held_out) == 20 and len(validation) == 6
+    assert all(t.generated and t.kind == "open" for t in held_out + validation)
+    assert min(t.seed for t in held_out) >= bm.HELDOUT_FIRST_SEED
+    assert all(bm.VALIDATION_SEEDS[0] <= t.seed < bm.VALIDATION_SEEDS[1] for t in validation)
+    for track in (held_out[0].load(), validation[0].load()):
+        assert track.closed and 1500.0 <= track.length_m <= 4000.0
 
 
 @pytest.mark.parametrize("n", [4, 7, 8, 13, 40])

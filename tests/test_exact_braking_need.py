@@ -15,6 +15,7 @@ import pytest
 from scipy.integrate import quad
 
 from fs_lap_env.envs.lap import FSLapEnv
+from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.models.track import track_from_segments
 from fs_lap_env.models.vehicle import (
     brake_distance_factor,
@@ -102,7 +103,7 @@ def test_the_need_is_one_on_the_braking_envelope_of_a_straight(vehicle):
     needs = {flag: np.array([observe_at(env, float(s[k]), float(v[k]))[3] for k in braking[::25]])
              for flag, env in envs.items()}
     np.testing.assert_allclose(needs[True], 1.0, atol=2e-3)
-    assert needs[False].min() < 0.8
+    assert needs[False].min() < 0.8 and np.median(needs[False]) < 0.95
     assert np.all(needs[True] >= needs[False])
 
 
@@ -151,3 +152,44 @@ def test_a_constant_brake_gives_the_default_need_bit_for_bit():
 def test_the_flag_is_a_strict_bool():
     with pytest.raises(InputError, match="exact_braking_need"):
         FSLapEnv(track="skidpad", exact_braking_need="yes")
+
+
+def test_the_periodic_walk_applies_the_factor():
+    """A closed 60 m loop under the 150 m preview (more than two laps: the periodic walk, no table):
+    the need is the full-braking distance to the corner's nearest occurrence over its distance."""
+    loop = track_from_segments("loop", [
+        {"type": "straight", "length_m": 40.0}, {"type": "arc", "radius_m": 10.0, "length_m": 20.0},
+    ], closed=True)
+    vehicle = load_vehicle(DOWNFORCE_CAR)
+    env = FSLapEnv(track=loop, vehicle=DOWNFORCE_CAR, exact_braking_need=True, start="flying")
+    assert env.engine.preview_m[-1] > 2.0 * loop.length_m
+    cap = float(env.engine.piece_cap[1])
+    for d_m in (25.0, 6.0):
+        v = 1.2 * cap
+        obs = observe_at(env, 40.0 - d_m, v)
+        assert obs[3] == pytest.approx(min(full_brake_distance_m(vehicle, v, cap) / d_m, 3.0), rel=1e-6)
+
+
+def test_each_car_reads_its_own_variant():
+    """With vehicle randomisation the factor uses each episode's own car (A and K of the variant):
+    car by car in the vector env, against a quadrature with ``VehicleParams.varied``."""
+    ranges = {"cl_a": 0.4, "mu": 0.2, "mass": 0.2}
+    vec = FSLapVectorEnv(num_envs=4, track=CORNER, vehicle=DOWNFORCE_CAR, exact_braking_need=True,
+                         vehicle_randomisation=ranges)
+    vec.reset(seed=5, options={"s_m": 70.0, "v_m_s": 0.0})
+    states = vec._batch.states
+    base = load_vehicle(DOWNFORCE_CAR)
+    seen = set()
+    for b in range(4):
+        factors = vec.engine.vehicle_factors(states[b])
+        variant = base.varied(factors)
+        entry = vec.engine.entry_of(states[b])
+        cap = float(entry.piece_cap[1])
+        v = 1.1 * cap
+        states[b, lay.ST_V] = v
+        obs = np.zeros((4, vec.engine.obs_dim), dtype=np.float32)
+        vec.engine.observe(states, obs)
+        expect = min(full_brake_distance_m(variant, v, cap) / 30.0, 3.0)
+        assert obs[b, 3] == pytest.approx(expect, rel=1e-6)
+        seen.add(round(float(obs[b, 3]), 6))
+    assert len(seen) == 4  # four variants, four needs

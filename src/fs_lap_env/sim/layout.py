@@ -118,7 +118,7 @@ CF_QSS_FIRST = 17  # QSS time of the first lap [s] (the standing lap of a standi
 CF_PROGRESS_RATE = 18  # progress_reward="distance": QSS time of the run / its distance [s/m]
 CF_VEHICLE_OBS = 19  # observed vehicle factors (0 unless observe_vehicle): columns ST_VEHICLE0 …
 CF_LOOKAHEAD = 20  # 1.0: observe the braking need one control step ahead (braking_lookahead)
-CF_THROTTLE_LOOK = 21  # 1.0: observe the braking need after one full-throttle step (throttle_lookahead; last)
+CF_THROTTLE_LOOK = 21  # 1.0: observe the need after a full-throttle step (throttle_lookahead; last obs value)
 CF_EXACT_NEED = 22  # 1.0: braking need by the straight's full-braking distance (exact_braking_need)
 N_CFG = 23
 

@@ -12,10 +12,13 @@ The braking need max over pieces ahead of (v² − cap²) / (2 d a⁻(v)) (v > c
 does depend on the speed, but only the pieces whose cap is lower than every cap between the car
 and them (the running minima of the walk, its *candidates*) can hold the maximum: a later piece
 with a cap as high as an earlier one's has a larger d and a smaller v² − cap², and both
-roundings are monotone, so its value is never larger (with ``exact_braking_need`` the need's factor,
-``vehicle.brake_distance_factor``, also falls as the cap rises, so the same pieces hold it). The
-kernel evaluates the need over the segment's candidates with the walk's very operations, so the
-maximum is the walk's bit for bit.
+roundings are monotone, so its value is never larger. With ``exact_braking_need`` the need's factor
+(``vehicle.brake_distance_factor``) also falls as the cap rises, but its rounding is monotone only to
+a few units in the last place: a skipped piece could out-read a candidate by one ulp only if its
+cap and its distance both agreed with the candidate's to ~1e-15 relative (pieces between them
+shorter than ~1e-13 m); tested equal on every shipped and generated track. The kernel evaluates the
+need over the segment's candidates with the walk's very operations, so the maximum is the walk's
+bit for bit.
 
 A look-up (``observe.table_segment``) finds the car's segment in its piece (``ST_PIECE``)
 through a few uniform buckets per piece, and takes the table only when the position lies more
