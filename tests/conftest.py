@@ -126,6 +126,41 @@ def circle_xy(radius_m: float, n: int) -> np.ndarray:
     return np.column_stack([radius_m * np.cos(th), radius_m * np.sin(th)])
 
 
+def corner_track():
+    """100 m straight into a 20 m-radius arc, then 60 m on: one corner to brake for (open, standing)."""
+    return track_from_segments("corner", [straight(100.0), arc(20.0, 30.0), straight(60.0)], closed=False,
+                               default_start="standing")
+
+
+def observe_at(env, s_m: float, v_m_s: float) -> np.ndarray:
+    """A single env's observation at position ``s_m`` and speed ``v_m_s`` (a copy). A reset refuses
+    speeds above the QSS's, so the reset starts at rest and the state row then holds ``v_m_s``."""
+    from fs_lap_env.sim import layout as lay
+
+    env.reset(options={"s_m": s_m, "v_m_s": 0.0})
+    env._states[0, lay.ST_V] = v_m_s
+    env.engine.observe(env._states, env._obs)
+    return env._obs[0].copy()
+
+
+def assert_lockstep(env_a, env_b, seed: int, steps: int, check, action=None) -> None:
+    """Drive two single envs with the same actions (uniform random pedals from ``seed``, or the fixed
+    ``action``) for ``steps`` steps, resetting both when an episode ends: every step's reward and
+    episode flags are equal, and ``check(obs_a, obs_b)`` holds on every observation pair."""
+    o_a, _ = env_a.reset(seed=seed)
+    o_b, _ = env_b.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        check(o_a, o_b)
+        a = rng.uniform(-1.0, 1.0, 1).astype(np.float32) if action is None else action
+        o_a, r_a, t_a, tr_a, _ = env_a.step(a)
+        o_b, r_b, t_b, tr_b, _ = env_b.step(a)
+        assert r_a == r_b and t_a == t_b and tr_a == tr_b
+        if t_a or tr_a:
+            o_a, _ = env_a.reset()
+            o_b, _ = env_b.reset()
+
+
 def assert_one_line(message: str) -> None:
     """An InputError message is exactly one line (also for line breaks that came from the data)."""
     assert message and len(message.splitlines()) == 1, repr(message)

@@ -8,16 +8,11 @@ import numpy as np
 import pytest
 
 import fs_lap_env  # noqa: F401  (registers the ids)
+from conftest import assert_lockstep, corner_track, observe_at
 from fs_lap_env.envs.lap import FSLapEnv
-from fs_lap_env.models.track import track_from_segments
 from fs_lap_env.models.vehicle import load_vehicle
-from fs_lap_env.sim import layout as lay
 
-# 100 m straight into a 20 m-radius arc, then back: one corner to brake for
-CORNER = track_from_segments("corner", [
-    {"type": "straight", "length_m": 100.0}, {"type": "arc", "radius_m": 20.0, "length_m": 30.0},
-    {"type": "straight", "length_m": 60.0},
-], closed=False, default_start="standing")
+CORNER = corner_track()
 
 
 def test_lookahead_adds_one_last_value_and_keeps_the_dynamics():
@@ -25,19 +20,12 @@ def test_lookahead_adds_one_last_value_and_keeps_the_dynamics():
     v1 = gym.make("FSLap-v0", track="fb2020_endurance", random_start=True, braking_lookahead=True).unwrapped
     assert v1.observation_space.shape[0] == v0.observation_space.shape[0] + 1
     assert v1.engine.config.braking_lookahead and not v0.engine.config.braking_lookahead
-    o0, _ = v0.reset(seed=4)
-    o1, _ = v1.reset(seed=4)
-    rng = np.random.default_rng(4)
-    for _ in range(300):
+
+    def check(o0, o1):
         assert np.array_equal(o0, o1[:-1])
         assert v1.observation_space.contains(o1)
-        a = rng.uniform(-1, 1, 1).astype(np.float32)
-        o0, r0, t0, tr0, _ = v0.step(a)
-        o1, r1, t1, tr1, _ = v1.step(a)
-        assert r0 == r1 and t0 == t1 and tr0 == tr1
-        if t0 or tr0:
-            o0, _ = v0.reset()
-            o1, _ = v1.reset()
+
+    assert_lockstep(v0, v1, seed=4, steps=300, check=check)
 
 
 @pytest.mark.parametrize("d_m", [30.0, 5.0, 1.2, 0.6])
@@ -46,11 +34,7 @@ def test_lookahead_is_the_need_with_the_distance_shortened_by_one_step(d_m):
     veh = load_vehicle("ojaswat2020")
     cap = float(env.engine.piece_cap[1])
     v = cap * 1.2
-    s = 100.0 - d_m
-    env.reset(options={"s_m": s, "v_m_s": 0.0})
-    env._states[0, lay.ST_V] = v  # (a reset refuses speeds above the QSS's; the row may hold one)
-    env.engine.observe(env._states, env._obs)
-    obs = env._obs[0]
+    obs = observe_at(env, 100.0 - d_m, v)
     a_brake = float(veh.decel_max(v, 0.0))
     need = (v * v - cap * cap) / (2.0 * d_m * a_brake)
     step = v * 0.05
@@ -72,10 +56,7 @@ def test_throttle_lookahead_is_the_need_after_a_full_throttle_step(d_m, frac):
     veh = load_vehicle("ojaswat2020")
     cap = float(env.engine.piece_cap[1])
     v = cap * frac  # at or under the corner's cap: no braking need at the current speed
-    env.reset(options={"s_m": 100.0 - d_m, "v_m_s": 0.0})
-    env._states[0, lay.ST_V] = v
-    env.engine.observe(env._states, env._obs)
-    obs = env._obs[0]
+    obs = observe_at(env, 100.0 - d_m, v)
     assert obs[3] == 0.0 and obs[-2] == 0.0
     v1 = v + float(veh.accel_max(v, 0.0)) * 0.05
     d1 = d_m - 0.5 * (v + v1) * 0.05

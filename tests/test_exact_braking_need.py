@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from conftest import assert_lockstep, corner_track, observe_at
 from fs_lap_env.envs.lap import FSLapEnv
 from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.models.track import track_from_segments
@@ -26,24 +27,13 @@ from fs_lap_env.models.vehicle import (
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import InputError
 
-# 100 m straight into a 20 m-radius arc, then back: one corner to brake for
-CORNER = track_from_segments("corner", [
-    {"type": "straight", "length_m": 100.0}, {"type": "arc", "radius_m": 20.0, "length_m": 30.0},
-    {"type": "straight", "length_m": 60.0},
-], closed=False, default_start="standing")
+CORNER = corner_track()
 DOWNFORCE_CAR = "ojaswat2020_consistent"
 
 
 def full_brake_distance_m(vehicle, v: float, v_end: float) -> float:
     """∫_{v_end}^{v} u / a⁻(u, 0) du by quadrature [m]."""
     return quad(lambda u: u / float(vehicle.decel_max(u, 0.0)), v_end, v, epsabs=0.0, epsrel=1e-12)[0]
-
-
-def observe_at(env: FSLapEnv, s_m: float, v_m_s: float) -> np.ndarray:
-    env.reset(options={"s_m": s_m, "v_m_s": 0.0})
-    env._states[0, lay.ST_V] = v_m_s  # (a reset refuses speeds above the QSS's; the row may hold one)
-    env.engine.observe(env._states, env._obs)
-    return env._obs[0].copy()
 
 
 @pytest.mark.parametrize("name", preset_names())
@@ -112,26 +102,19 @@ def test_the_flag_changes_the_needs_only():
                   throttle_lookahead=True)
     plain, exact = FSLapEnv(**kwargs), FSLapEnv(**kwargs, exact_braking_need=True)
     assert plain.observation_space == exact.observation_space
-    o0, _ = plain.reset(seed=3)
-    o1, _ = exact.reset(seed=3)
-    rng = np.random.default_rng(3)
     needs = [3, -2, -1]
-    others = np.ones(o0.shape[0], dtype=bool)
+    others = np.ones(plain.observation_space.shape[0], dtype=bool)
     others[needs] = False
-    raised = 0
-    for _ in range(600):
+    raised = []
+
+    def check(o0, o1):
         assert np.array_equal(o0[others], o1[others])
         assert np.all(o1[needs] >= o0[needs])
-        raised += int(np.any(o1[needs] > o0[needs]))
+        raised.append(bool(np.any(o1[needs] > o0[needs])))
         assert exact.observation_space.contains(o1)
-        a = rng.uniform(-1.0, 1.0, 1).astype(np.float32)
-        o0, r0, t0, tr0, _ = plain.step(a)
-        o1, r1, t1, tr1, _ = exact.step(a)
-        assert r0 == r1 and t0 == t1 and tr0 == tr1
-        if t0 or tr0:
-            o0, _ = plain.reset()
-            o1, _ = exact.reset()
-    assert raised > 0
+
+    assert_lockstep(plain, exact, seed=3, steps=600, check=check)
+    assert any(raised)
 
 
 def test_a_constant_brake_gives_the_default_need_bit_for_bit():
@@ -139,14 +122,8 @@ def test_a_constant_brake_gives_the_default_need_bit_for_bit():
     plain = FSLapEnv(track="fb2020_endurance", random_start=True, braking_lookahead=True)
     exact = FSLapEnv(track="fb2020_endurance", random_start=True, braking_lookahead=True,
                      exact_braking_need=True)
-    o0, _ = plain.reset(seed=8)
-    o1, _ = exact.reset(seed=8)
-    for _ in range(300):
-        assert np.array_equal(o0, o1)
-        o0, *_ = plain.step(np.array([1.0], dtype=np.float32))
-        o1, *end = exact.step(np.array([1.0], dtype=np.float32))
-        if end[1] or end[2]:
-            break
+    assert_lockstep(plain, exact, seed=8, steps=300, action=np.array([1.0], dtype=np.float32),
+                    check=lambda o0, o1: np.testing.assert_array_equal(o0, o1))
 
 
 def test_the_flag_is_a_strict_bool():
