@@ -86,7 +86,8 @@ def braking_need(v, cap, d, inv_brake, brake_a0, brake_k):
     """The braking need of a piece of cap ``cap`` at distance ``d`` > 0 ahead for a car at v > cap:
     (v² − cap²) / (2 d a⁻(v, κ here)), × ``brake_distance_factor`` when K > 0
     (``exact_braking_need``: the full-braking distance of a straight with a⁻ rising with speed, so
-    1 is the braking envelope of a straight). Called only where d > 0 and v > cap."""
+    1 is the braking envelope of a straight). Meaningful only where d > 0 and v > cap (the callers
+    use it only there; elsewhere the factor is 1 or its value is discarded)."""
     nd = (v * v - cap * cap) * inv_brake / (2.0 * d)
     if brake_k > 0.0:
         nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
@@ -199,9 +200,7 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
         for c in range(int(pv_seg[q, 1]), int(pv_seg[q, 2])):
             cap = pv_cand[c, 1]
             start_rel = pv_cand[c, 0] - pos
-            nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
-            if brake_k > 0.0 and start_rel > 0.0 and v > cap:
-                nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
+            nd = braking_need(v, cap, start_rel, inv_brake, brake_a0, brake_k)
             if start_rel > 0.0 and v > cap and nd > need:
                 need = nd
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
@@ -247,9 +246,7 @@ def _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, pi
         cap_obs = np.float32(cap * inv_vs)
         k_first = fold_cap_into_preview(preview_m, start_rel, end_rel, cap_obs, k_first, obs, b, N_BASE_OBS)
         # Braking need of a slower piece ahead (computed always, used only then: no branch).
-        nd = (v * v - cap * cap) * inv_brake / (2.0 * start_rel)
-        if brake_k > 0.0 and start_rel > 0.0 and v > cap:
-            nd *= brake_distance_factor(v, cap, brake_a0, brake_k)
+        nd = braking_need(v, cap, start_rel, inv_brake, brake_a0, brake_k)
         if start_rel > 0.0 and v > cap and nd > need:
             need = nd
         j, offset, more = next_piece(j, offset, p0, p1, closed, length)
