@@ -54,11 +54,10 @@ def main() -> None:
     ap.add_argument("runs", nargs="+")
     args = ap.parse_args()
     args.suites = [s.strip() for s in args.suites.split(",") if s.strip()]
-    for s in args.suites:
-        try:
-            suite_tracks(s)
-        except InputError as exc:
-            ap.error(str(exc))
+    try:
+        n_tracks = [len(suite_tracks(s)) for s in args.suites]
+    except InputError as exc:
+        ap.error(str(exc))
     torch.set_num_threads(1)
     table = []
     for run in map(Path, args.runs):
@@ -67,8 +66,8 @@ def main() -> None:
         per_suite = [validate_run(PPO, run, kwargs, suite, args.min_steps) for suite in args.suites]
         for steps in sorted(set.intersection(*(set(rows) for rows in per_suite))):
             rows = [r[steps] for r in per_suite]
-            table.append({**combined(rows, [len(suite_tracks(s)) for s in args.suites]),
-                          "model": rows[0]["model"], "steps": steps, "run": str(run), "record": record})
+            table.append({**combined(rows, n_tracks), "model": rows[0]["model"], "steps": steps,
+                          "run": str(run), "record": record})
 
     def key(r):
         return (r["finish_rate"], -(r["mean_ratio_to_qss"] or 9.0))
