@@ -55,7 +55,7 @@ class Buffers:
         self.obs = np.zeros((n, engine.obs_dim), dtype=np.float32)
         self.term = np.zeros(n, dtype=np.bool_)
         self.trunc = np.zeros(n, dtype=np.bool_)
-        self.work = np.zeros((n, lay.N_WORK))
+        self.work = np.zeros((lay.N_WORK, n))
         self.cols = np.zeros((lay.N_INFO, n))
 
     def step(self, kernel, engine, actions):

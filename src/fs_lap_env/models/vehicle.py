@@ -304,42 +304,52 @@ def resistance_force(v: float, p: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def gear_drive_force(i: int, p: np.ndarray) -> float:
+    """Full-throttle force at the wheels in gear ``i`` (0-based) before the power cap [N]:
+    T G_i η / r_w."""
+    return p[P_TORQUE] * p[P_RATIO0 + i] * p[P_EFF] / p[P_WHEEL_R]
+
+
+@njit(cache=True, inline="always")
+def drive_force_limited(f: float, v: float, rev_limited: bool, v_top: float, power: float) -> float:
+    """The gear's force ``f`` [N] at speed v after the rev limiter (no drive above ``v_top``, the top
+    gear's band, when ``rev_limited``) and the power cap ``power`` = P η [W]: at most power / v."""
+    f = 0.0 if (rev_limited and v > v_top) else f
+    # (max(): LLVM may hoist the division above the v > 0 test)
+    return power / max(v, 1e-300) if (v > 0.0 and f * v > power) else f
+
+
+@njit(cache=True, inline="always")
 def engine_force(v: float, p: np.ndarray) -> float:
     """Tractive force at the wheels on full throttle [N] (no grip cap)."""
     n = int(p[P_NGEARS])
-    i = gear_index(v, p)
-    if p[P_REV_LIMIT] > 0.5 and v > p[P_BAND0 + n - 1]:
-        return 0.0
-    f = p[P_TORQUE] * p[P_RATIO0 + i] * p[P_EFF] / p[P_WHEEL_R]
-    power = p[P_POWER] * p[P_EFF]
-    if v > 0.0 and f * v > power:
-        f = power / max(v, 1e-300)  # max(): LLVM may hoist the division above the v > 0 test
-    return f
+    return drive_force_limited(gear_drive_force(gear_index(v, p), p), v, p[P_REV_LIMIT] > 0.5,
+                               p[P_BAND0 + n - 1], p[P_POWER] * p[P_EFF])
 
 
 @njit(cache=True, inline="always")
 def longitudinal_grip(v: float, kappa: float, p: np.ndarray) -> float:
     """Longitudinal tyre force available [N], reduced by lateral use with the ellipse."""
     grip = p[P_MU] * normal_force(v, p)
-    if p[P_ELLIPSE] > 0.5:
-        lat = p[P_CORNER_MASS] * v * v * abs(kappa)
-        if lat >= grip:
-            return 0.0
-        return math.sqrt(grip * grip - lat * lat)
-    return grip
+    lat = p[P_CORNER_MASS] * v * v * abs(kappa)
+    # (conditional expressions, no early return: the batched step's lane loops stay vectorised)
+    left = 0.0 if lat >= grip else math.sqrt(max(grip * grip - lat * lat, 0.0))
+    return left if p[P_ELLIPSE] > 0.5 else grip
+
+
+@njit(cache=True, inline="always")
+def _accel_from_force(f: float, v: float, kappa: float, p: np.ndarray, resistance: float) -> float:
+    """a⁺ from the engine's force ``f`` [N]: capped by the grip when traction-limited, less the
+    resistance, over the mass (floored at 0 with the paper's floor)."""
+    g = longitudinal_grip(v, kappa, p)
+    f = (g if g < f else f) if p[P_TRACTION_GRIP] > 0.5 else f
+    a = (f - resistance) / p[P_MASS]
+    return 0.0 if (p[P_FLOOR_ZERO] > 0.5 and a < 0.0) else a
 
 
 @njit(cache=True, inline="always")
 def _accel_max_with(v: float, kappa: float, p: np.ndarray, resistance: float) -> float:
-    f = engine_force(v, p)
-    if p[P_TRACTION_GRIP] > 0.5:
-        g = longitudinal_grip(v, kappa, p)
-        if g < f:
-            f = g
-    a = (f - resistance) / p[P_MASS]
-    if p[P_FLOOR_ZERO] > 0.5 and a < 0.0:
-        a = 0.0
-    return a
+    return _accel_from_force(engine_force(v, p), v, kappa, p, resistance)
 
 
 @njit(cache=True, inline="always")
@@ -401,10 +411,82 @@ def pedal_accel(pedal: float, v: float, kappa: float, p: np.ndarray) -> float:
     resistance = resistance_force(v, p)
     c = -resistance / p[P_MASS]
     if pedal > 0.0:
-        return c + pedal * (_accel_max_with(v, kappa, p, resistance) - c)
+        return pedal_blend(pedal, c, _accel_max_with(v, kappa, p, resistance), 0.0)
     if pedal == 0.0:
         return c
-    return c + (-pedal) * (-_decel_max_with(v, kappa, p, resistance) - c)
+    return pedal_blend(pedal, c, 0.0, _decel_max_with(v, kappa, p, resistance))
+
+
+@njit(cache=True, inline="always")
+def pedal_blend(pedal: float, coast: float, a_plus: float, a_minus: float) -> float:
+    """The pedal's acceleration between the envelope points [m/s²]: ``coast`` (= −a_coast) at 0,
+    a⁺ at +1, −a⁻ at −1, linear in between (only the side the pedal is on is read)."""
+    if pedal > 0.0:
+        return coast + pedal * (a_plus - coast)
+    if pedal == 0.0:
+        return coast
+    return coast + (-pedal) * (-a_minus - coast)
+
+
+# ---------------------------------------------------------------------------
+# Lane form: the same envelope for the batched step's vectorised loops over cars
+# ---------------------------------------------------------------------------
+# A loop over cars vectorises (SIMD) only if its body has no inner loop with a data-dependent
+# exit and reads no parameter from memory it might write. ``lane_constants`` therefore packs a
+# car's parameters once: the packed vector's scalars at their own indices (P_MASS … P_NGEARS, so
+# ``normal_force``, ``resistance_force``, ``longitudinal_grip`` and ``_accel_from_force`` read them
+# unchanged), then every gear's drive force and band, padded to MAX_GEARS; the kernel holds it as
+# a tuple (values, not memory), and ``pedal_accel_lane`` picks the gear by a fixed chain of
+# selects. It computes exactly what ``pedal_accel`` computes, bit for bit (tested).
+assert MAX_GEARS == 12, "_lane_gear_force's select chain is written for 12 gears"
+LC_V_TOP = P_NGEARS + 1  # the top gear's band [m/s] (the rev limiter's speed)
+LC_FORCE0 = LC_V_TOP + 1  # MAX_GEARS drive forces [N], gear n−1's repeated above the top gear
+LC_BAND0 = LC_FORCE0 + MAX_GEARS  # MAX_GEARS − 1 band speeds [m/s], inf from gear n−1 on
+N_LANE = LC_BAND0 + MAX_GEARS - 1
+
+
+@njit(cache=True)
+def lane_constants(p: np.ndarray) -> np.ndarray:
+    """The lane form's constants of the packed car ``p`` (``N_LANE`` values, read-only)."""
+    c = np.empty(N_LANE)
+    c[:P_NGEARS + 1] = p[:P_NGEARS + 1]
+    n = int(p[P_NGEARS])
+    c[LC_V_TOP] = p[P_BAND0 + n - 1]
+    for k in range(MAX_GEARS):
+        c[LC_FORCE0 + k] = gear_drive_force(min(k, n - 1), p)
+    for k in range(MAX_GEARS - 1):
+        c[LC_BAND0 + k] = p[P_BAND0 + k] if k < n - 1 else math.inf
+    return c
+
+
+@njit(cache=True, inline="always")
+def _lane_gear_force(v: float, c) -> float:
+    """``gear_drive_force(gear_index(v))`` by selects: the lowest gear whose band reaches v (bands
+    rise strictly; the padding's inf bands pick gear n−1's force, as does a NaN speed)."""
+    f = c[LC_FORCE0 + 11]
+    f = c[LC_FORCE0 + 10] if v <= c[LC_BAND0 + 10] else f
+    f = c[LC_FORCE0 + 9] if v <= c[LC_BAND0 + 9] else f
+    f = c[LC_FORCE0 + 8] if v <= c[LC_BAND0 + 8] else f
+    f = c[LC_FORCE0 + 7] if v <= c[LC_BAND0 + 7] else f
+    f = c[LC_FORCE0 + 6] if v <= c[LC_BAND0 + 6] else f
+    f = c[LC_FORCE0 + 5] if v <= c[LC_BAND0 + 5] else f
+    f = c[LC_FORCE0 + 4] if v <= c[LC_BAND0 + 4] else f
+    f = c[LC_FORCE0 + 3] if v <= c[LC_BAND0 + 3] else f
+    f = c[LC_FORCE0 + 2] if v <= c[LC_BAND0 + 2] else f
+    f = c[LC_FORCE0 + 1] if v <= c[LC_BAND0 + 1] else f
+    return c[LC_FORCE0] if v <= c[LC_BAND0] else f
+
+
+@njit(cache=True, inline="always")
+def pedal_accel_lane(pedal: float, v: float, kappa: float, c) -> float:
+    """``pedal_accel`` on the lane constants ``c`` (``lane_constants`` as a tuple): both envelope
+    points computed and the pedal's side selected, no branch and no loop."""
+    resistance = resistance_force(v, c)
+    coast = -resistance / c[P_MASS]
+    f = drive_force_limited(_lane_gear_force(v, c), v, c[P_REV_LIMIT] > 0.5, c[LC_V_TOP],
+                            c[P_POWER] * c[P_EFF])
+    return pedal_blend(pedal, coast, _accel_from_force(f, v, kappa, c, resistance),
+                       _decel_max_with(v, kappa, c, resistance))
 
 
 @njit(cache=True)

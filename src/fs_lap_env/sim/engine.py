@@ -21,7 +21,7 @@ from fs_lap_env.errors import InputError, format_pydantic_error
 from fs_lap_env.models.track import Track, load_track
 from fs_lap_env.models.track_gen import FS_KINDS, KINDS as TRACK_KINDS
 from fs_lap_env.models.track_gen import generate_track
-from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, load_vehicle
+from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, lane_constants, load_vehicle
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.choice import KernelChoice
 from fs_lap_env.sim.controllers import capped_reference_pedals
@@ -343,6 +343,9 @@ class LapEngine:
         self.qss_later: QSSResult = first.qss_later
         self.qss_total_s = self._qss_total(first)
         self.p = self.vehicle.packed
+        # the one car's constants for the step's vectorised accelerations; empty when each car
+        # has its own variant (``step.step_range``)
+        self.lane_c = np.empty(0) if self.randomised else lane_constants(self.p)
         self._work_buf: tuple[np.ndarray, np.ndarray] | None = None
         self._template: np.ndarray | None = None  # a one-track task's track columns (start_states)
         # serial or parallel kernel for big batches, whichever runs faster (bit-identical results)
@@ -656,7 +659,8 @@ class LapEngine:
         cols = spare_cols if info_cols is None else info_cols
         t = self.layout
         ended = kernel(states, actions, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap,
-                       self.car_table(states), t.qss_s, t.qss_t, t.qss_v, t.piece_grid, self.preview_m,
+                       self.car_table(states), self.lane_c, t.qss_s, t.qss_t, t.qss_v, t.piece_grid,
+                       self.preview_m,
                        t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs, t.pv_cand, outs, rewards, obs,
                        terminated, truncated, work, cols)
         if ended < 0:  # −1 − the index of the first NaN action
@@ -687,18 +691,19 @@ class LapEngine:
 
     def kernel_tables(self, states: np.ndarray) -> tuple:
         """The task's arrays the step kernels read for the cars ``states``, in their argument order
-        (``cfg`` … ``pv_cand``, with the cars' vehicle table): the layout's current ones (a reset may
+        (``cfg`` … ``pv_cand``, with the cars' vehicle table and the lane constants): the layout's
+        current ones (a reset may
         replace them)."""
         t = self.layout
-        return (self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.car_table(states), t.qss_s, t.qss_t,
-                t.qss_v, t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket, t.pv_seg, t.pv_seg_obs,
-                t.pv_cand)
+        return (self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.car_table(states), self.lane_c,
+                t.qss_s, t.qss_t, t.qss_v, t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket, t.pv_seg,
+                t.pv_seg_obs, t.pv_cand)
 
     def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
         bufs = self._work_buf
         if bufs is None or bufs[0].shape[0] != n:
-            bufs = self._work_buf = (np.empty((n, lay.N_WORK)), np.empty((lay.N_INFO, n)))
+            bufs = self._work_buf = (np.empty((lay.N_WORK, n)), np.empty((lay.N_INFO, n)))
         return bufs
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4,

@@ -91,7 +91,14 @@ INFO_T = 2  # episode clock [s]
 INFO_R0 = 3  # first of the len(REWARD_PARTS) reward-part rows, in REWARD_PARTS order
 N_INFO = 3 + len(REWARD_PARTS)
 
-N_WORK = 2  # per-car scratch of the step kernels: the sub-step's accelerations a(v), a(v_half)
+# Scratch of the step kernels, shape (N_WORK, cars): one contiguous row per quantity, so the
+# lane loops over cars read and write unit-stride rows (``step``).
+W_A0 = 0  # the sub-step's acceleration a(v) [m/s²]
+W_A = 1  # its midpoint acceleration a(v + ½ h a(v)) [m/s²]
+W_PEDAL = 2  # the car's pedal in [−1, 1] (lane path)
+W_V = 3  # its speed at the sub-step's start [m/s] (lane path)
+W_KAPPA = 4  # the curvature of its piece [1/m] (lane path)
+N_WORK = 5
 
 # Configuration vector.
 CF_DT = 0  # control step [s]

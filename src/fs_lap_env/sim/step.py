@@ -12,53 +12,93 @@ functions they inline (``kernel``, ``episode``, ``observe``): after changing tho
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from fs_lap_env.models.vehicle import N_LANE, pedal_accel_lane
 from fs_lap_env.sim.episode import count_ended, end_step
 from fs_lap_env.sim.kernel import accel, add_traction_energy, begin_step, midpoint_accel, move_substep, moving
-from fs_lap_env.sim.layout import CF_DT, CF_NSUB, ST_TRAV, ST_V, clip_pedal
+from fs_lap_env.sim.layout import CF_DT, CF_NSUB, ST_PIECE, ST_TRAV, ST_V, W_A, W_A0, W_KAPPA, W_PEDAL, W_V, \
+    clip_pedal
 from fs_lap_env.sim.observe import observe_car_tabled
 
 
 @njit(cache=True, inline="always")
-def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
-               piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards, obs,
-               work, terminated, truncated, info_cols):
+def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t,
+               qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards,
+               obs, work, terminated, truncated, info_cols):
     """Step cars b0…b1−1: pedal, sub-steps, reward parts, stall, episode flags, observe.
 
-    Stage by stage over the cars, and each sub-step in three passes (a(v), the midpoint
-    acceleration, the move; ``work`` carries the accelerations between them): one car's
-    sub-steps form one long dependency chain (divisions in the envelope), and the CPU
-    overlaps the independent chains of neighbouring cars only when their code follows
-    closely. Each car still computes exactly what ``kernel.advance_car`` computes (tested).
-    ``car_p`` holds one packed vehicle per car (row b: car b's; ``layout``'s note).
+    Stage by stage over the cars, and each sub-step in passes over them (the accelerations,
+    then the move; ``work`` carries the accelerations between them): one car's sub-steps form
+    one long dependency chain (divisions in the envelope), and the CPU overlaps the independent
+    chains of neighbouring cars only when their code follows closely. Each car still computes
+    exactly what ``kernel.advance_car`` computes (tested).
+    ``car_p`` holds one packed vehicle per car (row b: car b's; ``layout``'s note). When every car
+    is the same car, ``lane_c`` holds its ``vehicle.lane_constants`` and the accelerations come from
+    ``lane_accels`` (SIMD over the cars, the same numbers); otherwise it is empty.
     """
     h = cfg[CF_DT] / int(cfg[CF_NSUB])
     for b in range(b0, b1):
         begin_step(outs, b)
+    one_car = lane_c.shape[0] == N_LANE
     for _k in range(int(cfg[CF_NSUB])):
+        if one_car:
+            lane_accels(b0, b1, states, actions, cfg, h, piece_kappa, lane_c, work)
+        else:
+            for b in range(b0, b1):
+                if moving(outs, b):
+                    work[W_A0, b] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V],
+                                          piece_kappa, car_p[b])
+            for b in range(b0, b1):
+                if moving(outs, b):
+                    work[W_A, b] = midpoint_accel(states, b, clip_pedal(cfg, actions[b]), h, work[W_A0, b],
+                                                  piece_kappa, car_p[b])
         for b in range(b0, b1):
             if moving(outs, b):
-                work[b, 0] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V], piece_kappa,
-                                   car_p[b])
-        for b in range(b0, b1):
-            if moving(outs, b):
-                work[b, 1] = midpoint_accel(states, b, clip_pedal(cfg, actions[b]), h, work[b, 0],
-                                            piece_kappa, car_p[b])
-        for b in range(b0, b1):
-            if moving(outs, b):
+                p = car_p[0] if one_car else car_p[b]
                 v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
-                move_substep(states, b, h, work[b, 0], work[b, 1], cfg, piece_s, piece_cap, car_p[b],
-                             outs)
+                move_substep(states, b, h, work[W_A0, b], work[W_A, b], cfg, piece_s, piece_cap, p, outs)
                 # SPEC §8 traction energy of the sub-step into ST_ENERGY
-                add_traction_energy(states, b, v0, work[b, 0], work[b, 1], h, states[b, ST_TRAV] - trav0,
-                                    car_p[b])
+                add_traction_energy(states, b, v0, work[W_A0, b], work[W_A, b], h, states[b, ST_TRAV] - trav0,
+                                    p)
     for b in range(b0, b1):
         end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
                  info_cols)
     for b in range(b0, b1):
-        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b],
-                           qss_s, qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
+        observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m,
+                           car_p[0] if one_car else car_p[b], qss_s, qss_v, pv_piece, pv_bucket, pv_seg,
+                           pv_seg_obs, pv_cand, obs)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def lane_accels(b0, b1, states, actions, cfg, h, piece_kappa, lane_c, work):
+    """a(v) and the midpoint acceleration of cars b0…b1−1 into ``work``'s rows ``W_A0`` and ``W_A``
+    (``kernel.accel`` and ``kernel.midpoint_accel``'s numbers) by ``vehicle.pedal_accel_lane`` on the
+    one car's lane constants ``lane_c``, held as a tuple (values, not memory the loop might write).
+
+    Two loops: the first gathers each car's pedal, speed and piece curvature into unit-stride rows
+    of ``work`` (a load at a computed index, ``piece_kappa[piece]``, keeps a loop that also stores
+    from vectorising), the second computes on those rows only, and vectorises. Cars that no longer
+    move get numbers too, which nothing reads. (A function of its own, not inlined: the two kernels
+    share one compiled copy, and a call per block of cars costs nothing.)
+    """
+    c = to_fixed_tuple(lane_c, N_LANE)
+    for j in range(b1 - b0):
+        b = np.uint64(b0 + j)  # (unsigned: no negative-index wrap-around test per access)
+        work[W_PEDAL, b] = clip_pedal(cfg, actions[b])
+        work[W_V, b] = states[b, ST_V]
+        work[W_KAPPA, b] = piece_kappa[int(states[b, ST_PIECE])]
+    pedal_row, v_row, kappa_row = work[W_PEDAL], work[W_V], work[W_KAPPA]
+    a0_row, a_row = work[W_A0], work[W_A]
+    for j in range(b1 - b0):
+        b = np.uint64(b0 + j)
+        pedal, v, kappa = pedal_row[b], v_row[b], kappa_row[b]
+        a0 = pedal_accel_lane(pedal, v, kappa, c)
+        v_half = v + 0.5 * a0 * h  # (kernel.midpoint_accel)
+        a0_row[b] = a0
+        a_row[b] = pedal_accel_lane(pedal, v_half if v_half > 0.0 else 0.0, kappa, c)
 
 
 # The step kernels run without Numba's reference counting (NRT): every array argument of
@@ -80,14 +120,14 @@ def first_nan(actions):
 
 
 @njit(**_KERNEL)
-def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
-              piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards, obs,
-              terminated, truncated, work, info_cols):
+def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t,
+              qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards,
+              obs, terminated, truncated, work, info_cols):
     """Advance every car one step; fill outputs (reward parts included), rewards [s], episode
     flags and observations.
 
     ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
-    ``work`` is a scratch array of shape (cars, N_WORK); ``info_cols`` (N_INFO, cars) receives
+    ``work`` is a scratch array of shape (N_WORK, cars); ``info_cols`` (N_INFO, cars) receives
     every car's position, speed, clock and reward parts (written by the thread that stepped
     the car, so a caller need not read the rows that another core wrote).
     Returns the number of cars whose episode ended (terminated or truncated), or −1 − i when
@@ -96,9 +136,9 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_
     bad = first_nan(actions)
     if bad >= 0:
         return -1 - bad
-    step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s,
-               qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs,
-               rewards, obs, work, terminated, truncated, info_cols)
+    step_range(0, states.shape[0], states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c,
+               qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand,
+               outs, rewards, obs, work, terminated, truncated, info_cols)
     return count_ended(terminated, truncated)
 
 
@@ -109,9 +149,9 @@ PARALLEL_BLOCK = 64  # cars per block of the parallel kernel
 
 
 @njit(parallel=True, **_KERNEL)
-def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, qss_s, qss_t, qss_v,
-                       piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards,
-                       obs, terminated, truncated, work, info_cols):
+def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t,
+                       qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs,
+                       rewards, obs, terminated, truncated, work, info_cols):
     """``step_cars`` with the cars spread over the CPU cores, in blocks of ``PARALLEL_BLOCK`` cars."""
     bad = first_nan(actions)
     if bad >= 0:
@@ -120,6 +160,6 @@ def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
     for blk in prange((n + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
         b0 = blk * PARALLEL_BLOCK
         step_range(b0, min(b0 + PARALLEL_BLOCK, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
-                   car_p, qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs,
-                   pv_cand, outs, rewards, obs, work, terminated, truncated, info_cols)
+                   car_p, lane_c, qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg,
+                   pv_seg_obs, pv_cand, outs, rewards, obs, work, terminated, truncated, info_cols)
     return count_ended(terminated, truncated)
