@@ -257,21 +257,54 @@ def move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs):
 
 
 @njit(cache=True, inline="always")
-def add_traction_energy(states, b, v0, a0, a, h, ds, p):
-    """SPEC §8: add the traction energy of car ``b``'s last sub-step to ``states[b, ST_ENERGY]`` [J].
+def traction_work(v0, a0, a, h, ds, p):
+    """SPEC §8: the traction energy [J] of a sub-step of length h from speed ``v0`` that covered
+    ``ds`` [m] at the midpoint acceleration ``a`` = pedal_accel(u, v½, κ), v½ = v0 + ½ h a0.
 
-    The sub-step held the midpoint acceleration ``a`` = pedal_accel(u, v½, κ), v½ = v0 + ½ h a0;
     pedal_accel is linear in u ∈ [0, 1] from coasting a₀ = −R(v½)/m to a⁺, so the powertrain's
-    force is F = u·m·(a⁺ − a₀) = m·a + R(v½), and the work is F times the distance ``ds``
-    the sub-step covered. Braking and coasting (F ≤ 0, up to rounding) add nothing.
+    force is F = u·m·(a⁺ − a₀) = m·a + R(v½), and the work is F times ``ds``. Braking and coasting
+    (F ≤ 0, up to rounding) give 0.
     """
     v_half = v0 + 0.5 * a0 * h
     if v_half < 0.0:
         v_half = 0.0
     resistance = resistance_force(v_half, p)
     force = p[P_MASS] * a + resistance
-    if force > 1e-12 * (resistance + abs(p[P_MASS] * a)) and ds > 0.0:  # (coasting rounds to ±1e-16 R)
-        states[b, ST_ENERGY] += force * ds
+    # (coasting rounds to ±1e-16 R)
+    return force * ds if (force > 1e-12 * (resistance + abs(p[P_MASS] * a)) and ds > 0.0) else 0.0
+
+
+@njit(cache=True, inline="always")
+def add_traction_energy(states, b, v0, a0, a, h, ds, p):
+    """Add ``traction_work`` of car ``b``'s last sub-step to ``states[b, ST_ENERGY]`` [J] (≥ 0, so
+    adding 0 leaves it bit for bit)."""
+    states[b, ST_ENERGY] += traction_work(v0, a0, a, h, ds, p)
+
+
+@njit(cache=True, inline="always")
+def plain_substep(v, a0, a, h, pos, rem, end, cap, trav, p):
+    """``move_substep`` and ``add_traction_energy`` of a sub-step that is plain, by the same
+    operations, without a branch or a loop (the batched step's lane loop, ``step.lane_moves``):
+    (plain, v1, ds, work [J]).
+
+    Plain: the car is moving (not at rest with a0 ≤ 0), does not stop (v1 ≥ 0), stays short of the
+    finish (ds < ``rem``, the distance left) and inside its piece (pos + ds < ``end``, the piece's
+    end), and stays below the piece's cap ``cap`` on the whole path (``path_overspeed``'s test for
+    any speed near the cap, and v1 ≤ cap: no slide). Then the sub-step moves the car ds, sets its
+    speed to v1, adds h to the clock and ``work`` to the energy, and changes nothing else. Every
+    other sub-step is ``move_substep``'s to make (``plain`` False; the other values are then
+    meaningless). ``trav`` is the distance travelled before the sub-step (the energy uses the
+    distance as ``move_substep`` leaves it, (trav + ds) − trav).
+    """
+    v1 = v + a * h
+    ds = 0.5 * (v + v1) * h
+    end_rel = end - pos  # (path_overspeed's piece_s[i + 1] + 0 − pos)
+    w0 = v * v
+    wmax = max(w0 + 2.0 * a * 0.0, w0 + 2.0 * a * min(end_rel, ds), 0.0)
+    lim = cap + 1e-9
+    plain = ((v > 0.0) | (a0 > 0.0)) & (v1 >= 0.0) & (ds < rem) & (end_rel >= ds) & (pos + ds < end) \
+        & (v1 <= cap) & (wmax < lim * lim * (1.0 - 1e-15))
+    return plain, v1, ds, traction_work(v, a0, a, h, (trav + ds) - trav, p)
 
 
 @njit(cache=True, inline="always")

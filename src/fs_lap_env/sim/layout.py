@@ -98,7 +98,16 @@ W_A = 1  # its midpoint acceleration a(v + ½ h a(v)) [m/s²]
 W_PEDAL = 2  # the car's pedal in [−1, 1] (lane path)
 W_V = 3  # its speed at the sub-step's start [m/s] (lane path)
 W_KAPPA = 4  # the curvature of its piece [1/m] (lane path)
-N_WORK = 5
+W_POS = 5  # its position [m] (lane path)
+W_TRAV = 6  # its distance travelled [m] (lane path)
+W_REM = 7  # its distance left to the finish [m] (lane path)
+W_END = 8  # the end of its piece [m] (lane path)
+W_CAP = 9  # its piece's cap [m/s] (lane path)
+W_PLAIN = 10  # 1.0: the sub-step is plain (``kernel.plain_substep``; lane path)
+W_V1 = 11  # a plain sub-step's end speed [m/s] (lane path)
+W_DS = 12  # its distance [m] (lane path)
+W_WORK_J = 13  # its traction energy [J] (lane path)
+N_WORK = 14
 
 # Configuration vector.
 CF_DT = 0  # control step [s]

@@ -18,9 +18,42 @@ from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from fs_lap_env.models.vehicle import N_LANE, pedal_accel_lane
 from fs_lap_env.sim.episode import count_ended, end_step
-from fs_lap_env.sim.kernel import accel, add_traction_energy, begin_step, midpoint_accel, move_substep, moving
-from fs_lap_env.sim.layout import CF_DT, CF_NSUB, ST_PIECE, ST_TRAV, ST_V, W_A, W_A0, W_KAPPA, W_PEDAL, W_V, \
-    clip_pedal
+from fs_lap_env.sim.kernel import (
+    accel,
+    add_traction_energy,
+    begin_step,
+    midpoint_accel,
+    move_substep,
+    moving,
+    plain_substep,
+)
+from fs_lap_env.sim.layout import (
+    CF_DT,
+    CF_NSUB,
+    OUT_DS,
+    OUT_DT,
+    ST_ENERGY,
+    ST_FINISH,
+    ST_PIECE,
+    ST_POS,
+    ST_TRAV,
+    ST_V,
+    W_A,
+    W_A0,
+    W_CAP,
+    W_DS,
+    W_END,
+    W_KAPPA,
+    W_PEDAL,
+    W_PLAIN,
+    W_POS,
+    W_REM,
+    W_TRAV,
+    W_V,
+    W_V1,
+    W_WORK_J,
+    clip_pedal,
+)
 from fs_lap_env.sim.observe import observe_car_tabled
 
 
@@ -36,8 +69,8 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
     chains of neighbouring cars only when their code follows closely. Each car still computes
     exactly what ``kernel.advance_car`` computes (tested).
     ``car_p`` holds one packed vehicle per car (row b: car b's; ``layout``'s note). When every car
-    is the same car, ``lane_c`` holds its ``vehicle.lane_constants`` and the accelerations come from
-    ``lane_accels`` (SIMD over the cars, the same numbers); otherwise it is empty.
+    is the same car, ``lane_c`` holds its ``vehicle.lane_constants`` and each sub-step is
+    ``lane_substep``'s (SIMD over the cars, the same numbers); otherwise it is empty.
     """
     h = cfg[CF_DT] / int(cfg[CF_NSUB])
     for b in range(b0, b1):
@@ -45,24 +78,21 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
     one_car = lane_c.shape[0] == N_LANE
     for _k in range(int(cfg[CF_NSUB])):
         if one_car:
-            lane_accels(b0, b1, states, actions, cfg, h, piece_kappa, lane_c, work)
-        else:
-            for b in range(b0, b1):
-                if moving(outs, b):
-                    work[W_A0, b] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V],
-                                          piece_kappa, car_p[b])
-            for b in range(b0, b1):
-                if moving(outs, b):
-                    work[W_A, b] = midpoint_accel(states, b, clip_pedal(cfg, actions[b]), h, work[W_A0, b],
-                                                  piece_kappa, car_p[b])
+            lane_substep(b0, b1, states, actions, cfg, h, piece_s, piece_kappa, piece_cap, car_p[0], lane_c,
+                         outs, work)
+            continue
         for b in range(b0, b1):
             if moving(outs, b):
-                p = car_p[0] if one_car else car_p[b]
-                v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
-                move_substep(states, b, h, work[W_A0, b], work[W_A, b], cfg, piece_s, piece_cap, p, outs)
-                # SPEC §8 traction energy of the sub-step into ST_ENERGY
-                add_traction_energy(states, b, v0, work[W_A0, b], work[W_A, b], h, states[b, ST_TRAV] - trav0,
-                                    p)
+                work[W_A0, b] = accel(states, b, clip_pedal(cfg, actions[b]), states[b, ST_V], piece_kappa,
+                                      car_p[b])
+        for b in range(b0, b1):
+            if moving(outs, b):
+                work[W_A, b] = midpoint_accel(states, b, clip_pedal(cfg, actions[b]), h, work[W_A0, b],
+                                              piece_kappa, car_p[b])
+        for b in range(b0, b1):
+            if moving(outs, b):
+                general_substep(states, b, h, work[W_A0, b], work[W_A, b], cfg, piece_s, piece_cap, car_p[b],
+                                outs)
     for b in range(b0, b1):
         end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
                  info_cols)
@@ -72,33 +102,78 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
                            pv_seg_obs, pv_cand, obs)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def lane_accels(b0, b1, states, actions, cfg, h, piece_kappa, lane_c, work):
-    """a(v) and the midpoint acceleration of cars b0…b1−1 into ``work``'s rows ``W_A0`` and ``W_A``
-    (``kernel.accel`` and ``kernel.midpoint_accel``'s numbers) by ``vehicle.pedal_accel_lane`` on the
-    one car's lane constants ``lane_c``, held as a tuple (values, not memory the loop might write).
+@njit(cache=True, inline="always")
+def general_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs):
+    """Car ``b``'s sub-step given its accelerations: ``kernel.move_substep`` and its traction energy."""
+    v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
+    move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs)
+    # SPEC §8 traction energy of the sub-step into ST_ENERGY
+    add_traction_energy(states, b, v0, a0, a, h, states[b, ST_TRAV] - trav0, p)
 
-    Two loops: the first gathers each car's pedal, speed and piece curvature into unit-stride rows
-    of ``work`` (a load at a computed index, ``piece_kappa[piece]``, keeps a loop that also stores
-    from vectorising), the second computes on those rows only, and vectorises. Cars that no longer
-    move get numbers too, which nothing reads. (A function of its own, not inlined: the two kernels
-    share one compiled copy, and a call per block of cars costs nothing.)
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def lane_substep(b0, b1, states, actions, cfg, h, piece_s, piece_kappa, piece_cap, p, lane_c, outs, work):
+    """One sub-step of cars b0…b1−1, all the one car ``p`` (its lane constants ``lane_c``), with the
+    arithmetic vectorised over the cars (SIMD); the same numbers as ``kernel.advance_car``'s sub-step.
+
+    1. Gather each car's pedal, speed, position, distances and its piece's curvature, end and cap
+       into unit-stride rows of ``work`` (loads at computed indices, ``piece_kappa[piece]``, keep
+       a loop that also stores from vectorising).
+    2. On those rows only (this loop vectorises): a(v) and the midpoint acceleration by
+       ``vehicle.pedal_accel_lane`` (the constants held as a tuple: values, not memory the loop
+       might write), and the sub-step itself by ``kernel.plain_substep`` where it is plain.
+    3. Per moving car: write a plain sub-step's speed, distance, clock and energy, or make any
+       other (finish, stop, next piece, near the cap, slide) by ``kernel.move_substep``.
+
+    Unsigned car indices: no negative-index wrap-around test per access, which kept LLVM from
+    vectorising. Cars that no longer move get numbers too, which nothing reads. (A function of its
+    own, not inlined: the two kernels share one compiled copy, and a call per block of cars costs
+    nothing.)
     """
     c = to_fixed_tuple(lane_c, N_LANE)
     for j in range(b1 - b0):
-        b = np.uint64(b0 + j)  # (unsigned: no negative-index wrap-around test per access)
+        b = np.uint64(b0 + j)
+        i = int(states[b, ST_PIECE])
         work[W_PEDAL, b] = clip_pedal(cfg, actions[b])
         work[W_V, b] = states[b, ST_V]
-        work[W_KAPPA, b] = piece_kappa[int(states[b, ST_PIECE])]
+        work[W_KAPPA, b] = piece_kappa[i]
+        work[W_POS, b] = states[b, ST_POS]
+        work[W_TRAV, b] = states[b, ST_TRAV]
+        work[W_REM, b] = states[b, ST_FINISH] - states[b, ST_TRAV]  # (move_substep's rem)
+        work[W_END, b] = piece_s[i + 1]
+        work[W_CAP, b] = piece_cap[i]
     pedal_row, v_row, kappa_row = work[W_PEDAL], work[W_V], work[W_KAPPA]
     a0_row, a_row = work[W_A0], work[W_A]
+    pos_row, trav_row, rem_row, end_row, cap_row = work[W_POS], work[W_TRAV], work[W_REM], work[W_END], \
+        work[W_CAP]
+    plain_row, v1_row, ds_row, work_row = work[W_PLAIN], work[W_V1], work[W_DS], work[W_WORK_J]
     for j in range(b1 - b0):
         b = np.uint64(b0 + j)
         pedal, v, kappa = pedal_row[b], v_row[b], kappa_row[b]
         a0 = pedal_accel_lane(pedal, v, kappa, c)
         v_half = v + 0.5 * a0 * h  # (kernel.midpoint_accel)
+        a = pedal_accel_lane(pedal, v_half if v_half > 0.0 else 0.0, kappa, c)
         a0_row[b] = a0
-        a_row[b] = pedal_accel_lane(pedal, v_half if v_half > 0.0 else 0.0, kappa, c)
+        a_row[b] = a
+        plain, v1, ds, work_j = plain_substep(v, a0, a, h, pos_row[b], rem_row[b], end_row[b], cap_row[b],
+                                              trav_row[b], c)
+        plain_row[b] = 1.0 if plain else 0.0
+        v1_row[b] = v1
+        ds_row[b] = ds
+        work_row[b] = work_j
+    for j in range(b1 - b0):
+        b = np.uint64(b0 + j)
+        if moving(outs, b):
+            if plain_row[b] > 0.5:
+                ds = ds_row[b]
+                states[b, ST_POS] = pos_row[b] + ds
+                states[b, ST_TRAV] = trav_row[b] + ds
+                outs[b, OUT_DS] += ds
+                outs[b, OUT_DT] += h
+                states[b, ST_V] = v1_row[b]
+                states[b, ST_ENERGY] += work_row[b]
+            else:
+                general_substep(states, b, h, a0_row[b], a_row[b], cfg, piece_s, piece_cap, p, outs)
 
 
 # The step kernels run without Numba's reference counting (NRT): every array argument of
