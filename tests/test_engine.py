@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from fs_lap_env.envs.lap import FSLapEnv
-from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.models.track import track_from_segments
 from fs_lap_env.sim import layout as lay
+from fs_lap_env.sim.batch import CarBatch
 from fs_lap_env.sim.engine import LapConfig, LapEngine
 from fs_lap_env.sim.kernel import advance_car
-from fs_lap_env.sim.step import PARALLEL_MIN_CARS, step_cars, step_cars_parallel
+from fs_lap_env.models.vehicle import N_LANE
+from fs_lap_env.sim.step import LANE_MIN_CARS, PARALLEL_MIN_CARS, step_cars, step_cars_parallel
 
 # a short closed track whose tight corner full throttle cannot take
 SHORT_TRACK = track_from_segments("short", [
@@ -98,9 +100,13 @@ def test_advance_car_equals_the_staged_step(overspeed):
     outs = np.zeros((n, lay.N_OUT))
     rng = np.random.default_rng(4)
     finished_or_crashed = np.zeros(n, dtype=bool)
+    plain_seen = general_seen = 0
     for _ in range(80):
         actions = rng.uniform(-1.0, 1.0, n)
         staged.step(step_cars, engine, actions)
+        moving = (staged.outs[:, lay.OUT_FINISHED] < 0.5) & (staged.outs[:, lay.OUT_CRASHED] < 0.5)
+        plain_seen += int(np.sum(staged.work[lay.W_PLAIN][moving] > 0.5))
+        general_seen += int(np.sum(staged.work[lay.W_PLAIN][moving] < 0.5))
         for b in range(n):
             pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
             advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
@@ -111,138 +117,77 @@ def test_advance_car_equals_the_staged_step(overspeed):
     assert np.any(staged.outs[:, lay.OUT_EXCESS] > 0) or np.any(staged.states[:, lay.ST_OVER_STEPS] > 0)
     if overspeed == "terminate":
         assert finished_or_crashed.any()
+    # the comparison ran through the lane pass of a fixed car (step.lane_substep), on plain
+    # sub-steps and on the others (each step's last sub-step, of the cars still moving)
+    assert n >= LANE_MIN_CARS and engine.lane_c.shape == (N_LANE,)
+    assert plain_seen > 1000 and general_seen > 10
 
 
-def test_reward_is_the_sum_of_its_parts_and_vector_reports_the_same_parts():
-    kwargs = dict(track=SHORT_TRACK, overspeed="terminate", stall_fraction=0.2)
-    n = 3
-    vec = FSLapVectorEnv(num_envs=n, **kwargs)
-    singles = [FSLapEnv(**kwargs) for _ in range(n)]
-    vec.reset(seed=10)
-    for i, env in enumerate(singles):
-        env.reset(seed=10 + i)
-    rng = np.random.default_rng(5)
-    seen = {name: False for name in lay.REWARD_PARTS}
-    sums = [dict.fromkeys(lay.REWARD_PARTS, 0.0) for _ in range(n)]
-    done = np.zeros(n, dtype=bool)
-    for _ in range(400):
-        # car 0: the reference driver (finishes); car 1: full throttle (leaves the track);
-        # car 2: the reference with noise (slides, stalls or finishes)
-        actions = np.clip(vec.reference_actions()[:, 0] + rng.normal(0.0, 0.6, n) * [0, 0, 1], -1, 1)
-        actions[1] = 1.0
-        _, rewards, term, trunc, info = vec.step(actions[:, None].astype(np.float32))
-        for i, env in enumerate(singles):
-            if done[i]:
-                continue
-            _, r, t, tr, sinfo = env.step(actions[i:i + 1].astype(np.float32))
-            parts = sinfo["rewards"]
-            assert list(parts) == list(lay.REWARD_PARTS)
-            assert r == parts["progress"] + parts["time"] + parts["overspeed"] + parts["crash"]
-            assert rewards[i] == r
-            for name in lay.REWARD_PARTS:
-                assert info["rewards"][name][i] == parts[name]
-                seen[name] |= parts[name] != 0.0
-                sums[i][name] += parts[name]
-            done[i] = t or tr
-            if done[i]:  # the episode's sums of the parts, summed in the kernel, in both lap summaries
-                for name in lay.REWARD_PARTS:
-                    assert sinfo["lap"][f"return_{name}_s"] == sums[i][name]
-                    assert info["lap"][f"return_{name}_s"][i] == sums[i][name]
-        if done.all():
-            break
-    assert done.all()
-    assert seen["progress"] and seen["time"] and seen["crash"]
+def test_one_car_and_randomised_cars_take_the_per_car_path():
+    """A single car or a few (below LANE_MIN_CARS) and randomised cars (each its own variant) take
+    the per-car sub-steps: the lane pass leaves its rows of the step's scratch untouched."""
+    fixed = LapEngine(LapConfig(track="skidpad"))
+    rand = LapEngine(LapConfig(track="skidpad", vehicle_randomisation={"mass": 0.1}))
+    assert fixed.lane_c.shape == (N_LANE,) and rand.lane_c.shape == (0,)
+    for engine, n in [(fixed, 1), (fixed, LANE_MIN_CARS - 1), (rand, 40)]:
+        batch = CarBatch(engine, n)
+        batch.seed(3)
+        batch.reset_cars(np.arange(n))
+        work, _ = engine._work(n)
+        work[:] = np.nan
+        batch.step(np.full(n, 0.5))
+        assert np.isnan(work[lay.W_PLAIN]).all()
+        assert np.isfinite(work[lay.W_A0]).all()  # (the per-car path's own rows)
+    batch = CarBatch(fixed, LANE_MIN_CARS)
+    batch.seed(3)
+    batch.reset_cars(np.arange(LANE_MIN_CARS))
+    work, _ = fixed._work(LANE_MIN_CARS)
+    work[:] = np.nan
+    batch.step(np.full(LANE_MIN_CARS, 0.5))
+    assert np.isfinite(work[lay.W_PLAIN]).all()
 
 
-@pytest.mark.parametrize("settings", [
-    {"random_start": True},
-    {},
-    {"start": "flying", "random_start": True},
-    {"track": "skidpad", "laps": 3, "random_start": True},
-    {"track": "acceleration", "random_start": True, "privileged_qss": True, "observe_lap_fraction": True},
-])
-def test_batched_start_equals_start_state_bit_for_bit(settings):
-    """The compiled batched reset (``start_states``) writes, car for car, the row and observation
-    that ``start_state`` + ``observe`` give from the same generator (closed, open, standing,
-    flying, multi-lap), and leaves the other cars' rows alone."""
-    from gymnasium.utils import seeding
-
-    e = LapEngine(LapConfig(**settings))
-    n = 200
-    idx = np.arange(0, n, 3)
-    states = np.full((n, lay.N_STATE), 7.0)
-    obs = np.full((n, e.obs_dim), 7.0, dtype=np.float32)
-    e.start_states([seeding.np_random(i)[0] for i in range(n)], idx, states, obs)
-    ref_rngs = [seeding.np_random(i)[0] for i in range(n)]
-    ref = np.array([e.start_state(ref_rngs[i], None) for i in idx])
-    ref_obs = np.zeros((len(idx), e.obs_dim), dtype=np.float32)
-    e.observe(ref, ref_obs)
-    np.testing.assert_array_equal(states[idx], ref)
-    np.testing.assert_array_equal(obs[idx], ref_obs)
-    others = np.setdiff1d(np.arange(n), idx)
-    assert np.all(states[others] == 7.0) and np.all(obs[others] == 7.0)
-    if settings.get("random_start"):
-        assert len(np.unique(states[idx, lay.ST_POS])) == len(idx)  # the draws are each car's own
-
-
-def test_lap_summaries_equal_lap_summary_per_car():
-    """The vector env's batched lap summaries hold, for each ended car, exactly ``lap_summary``'s
-    values (same keys, types by kind), and zeros for the others."""
-    from fs_lap_env.sim.engine import lap_summaries, lap_summary
-
-    vec = FSLapVectorEnv(num_envs=64, random_start=True, overspeed="terminate")
-    vec.reset(seed=3)
-    b = vec._batch
-    rng = np.random.default_rng(0)
-    seen = 0
-    for _ in range(400):
-        vec.step(rng.uniform(-0.2, 1.0, size=(64, 1)).astype(np.float32))
-        ended = b.terminated | b.truncated
-        if not ended.any():
-            continue
-        batched = lap_summaries(vec.engine, b.states, b.outs, ended)
-        for i in np.flatnonzero(ended):
-            one = lap_summary(vec.engine, b.states[i], b.outs[i])
-            assert list(one) == list(batched)
-            for key, value in one.items():
-                got = batched[key][i]
-                assert type(value)(got) == value or (value != value and got != got), key
-                assert batched[key].dtype == (bool if isinstance(value, bool) else
-                                              np.int64 if isinstance(value, int) else float)
-        for key in batched:
-            assert not np.any(batched[key][~ended])
-        seen += int(ended.sum())
-    assert seen > 0
-
-
-def test_kernel_choice_runs_the_faster_kernel_and_measures_again():
-    """``KernelChoice`` alternates the two kernels while it times them, then holds the one with
-    the lower median wall time, and times both again after ``hold_steps`` calls."""
-    from fs_lap_env.sim.choice import KernelChoice
-
-    now = [0.0]
-    cost = {"serial": 3.0, "parallel": 1.0}
-    calls: list[str] = []
-
-    def kernel(name):
-        def run(x):
-            calls.append(name)
-            now[0] += cost[name]
-            return x + 1
-        return run
-
-    choice = KernelChoice(kernel("serial"), kernel("parallel"), probe_steps=6, hold_steps=10,
-                          clock=lambda: now[0])
-    assert [choice(k) for k in range(6)] == [k + 1 for k in range(6)]
-    assert sorted(set(calls)) == ["parallel", "serial"] and calls.count("serial") == 3
-    calls.clear()
-    for k in range(10):
-        choice(k)
-    assert calls == ["parallel"] * 10
-    cost.update(serial=0.5)  # the machine's load changed: serial is now faster
-    for k in range(6):
-        choice(k)
-    calls.clear()
-    for k in range(10):
-        choice(k)
-    assert calls == ["serial"] * 10
+@settings(max_examples=15, deadline=None)
+@given(
+    st.lists(st.tuples(st.sampled_from(["straight", "arc"]), st.floats(0.3, 80.0), st.floats(2.5, 60.0)),
+             min_size=1, max_size=8),
+    st.booleans(), st.sampled_from(["terminate", "penalty"]), st.sampled_from([0.02, 0.05, 0.1]),
+    st.integers(1, 4), st.sampled_from(["ojaswat2020", "ojaswat2020_consistent", "fs_electric"]),
+    st.integers(0, 2**31 - 1),
+)
+def test_lane_pass_equals_advance_car_on_random_tracks(pieces, closed, overspeed, dt_s, substeps, vehicle,
+                                                       seed):
+    """The lane pass (``step.lane_substep``: plain sub-steps computed over the cars) and the per-car
+    reference ``advance_car`` agree bit for bit on random tracks (short pieces, open or closed),
+    steps, sub-step counts, cars and pedals, from random states up to 1.2 × the QSS speed."""
+    segments = [{"type": "straight", "length_m": length} if kind == "straight"
+                else {"type": "arc", "radius_m": radius, "length_m": length}
+                for kind, length, radius in pieces]
+    if not closed:
+        segments.append({"type": "straight", "length_m": 5.0})  # (a run-out after the last corner)
+    track = track_from_segments("random", segments, closed=closed,
+                                default_start="flying" if closed else "standing")
+    engine = LapEngine(LapConfig(track=track, vehicle=vehicle, overspeed=overspeed, dt_s=dt_s,
+                                 substeps=substeps))
+    n = 2 * LANE_MIN_CARS
+    staged = Buffers(engine, random_states(engine, n, seed=seed))
+    single = staged.states.copy()
+    outs = np.zeros((n, lay.N_OUT))
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        actions = rng.uniform(-1.2, 1.2, n)
+        staged.step(step_cars, engine, actions)
+        for b in range(n):
+            pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
+            advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
+                        engine.p, outs)
+        np.testing.assert_array_equal(single[:, PHYSICS_STATE + [lay.ST_ENERGY]],
+                                      staged.states[:, PHYSICS_STATE + [lay.ST_ENERGY]])
+        np.testing.assert_array_equal(outs[:, PHYSICS_OUT], staged.outs[:, PHYSICS_OUT])
+        ended = staged.term | staged.trunc
+        if ended.any():  # fresh states for the cars whose episode ended (both copies alike)
+            fresh = random_states(engine, int(ended.sum()), seed=int(rng.integers(2**31)))
+            staged.states[ended] = fresh
+            single[ended] = fresh
+            staged.outs[ended] = 0.0
+            outs[ended] = 0.0

@@ -702,7 +702,7 @@ class LapEngine:
     def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
         bufs = self._work_buf
-        if bufs is None or bufs[0].shape[0] != n:
+        if bufs is None or bufs[0].shape[1] != n:
             bufs = self._work_buf = (np.empty((lay.N_WORK, n)), np.empty((lay.N_INFO, n)))
         return bufs
 

@@ -57,6 +57,12 @@ from fs_lap_env.sim.layout import (
 from fs_lap_env.sim.observe import observe_car_tabled
 
 
+# From this many cars on, a fixed car's sub-steps take the lane pass (``lane_substep``): for one car
+# (the single env) its gathering and the vector loop's set-up cost more than they save (the single
+# env's step measured 1.47-1.50 × CartPole-v1 with it, 1.96-2.02 without, same runs).
+LANE_MIN_CARS = 16
+
+
 @njit(cache=True, inline="always")
 def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t,
                qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards,
@@ -69,15 +75,17 @@ def step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
     chains of neighbouring cars only when their code follows closely. Each car still computes
     exactly what ``kernel.advance_car`` computes (tested).
     ``car_p`` holds one packed vehicle per car (row b: car b's; ``layout``'s note). When every car
-    is the same car, ``lane_c`` holds its ``vehicle.lane_constants`` and each sub-step is
-    ``lane_substep``'s (SIMD over the cars, the same numbers); otherwise it is empty.
+    is the same car, ``lane_c`` holds its ``vehicle.lane_constants`` and, from ``LANE_MIN_CARS`` cars
+    on, each sub-step is ``lane_substep``'s (SIMD over the cars, the same numbers); otherwise it is
+    empty.
     """
     h = cfg[CF_DT] / int(cfg[CF_NSUB])
     for b in range(b0, b1):
         begin_step(outs, b)
     one_car = lane_c.shape[0] == N_LANE
+    lanes = one_car and b1 - b0 >= LANE_MIN_CARS
     for _k in range(int(cfg[CF_NSUB])):
-        if one_car:
+        if lanes:
             lane_substep(b0, b1, states, actions, cfg, h, piece_s, piece_kappa, piece_cap, car_p[0], lane_c,
                          outs, work)
             continue
