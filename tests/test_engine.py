@@ -3,7 +3,9 @@
 * The parallel batched kernel gives bit for bit what the serial one gives, on ≥ 512 cars (more
   than one block, a partial last block), through crashes, finishes and slides.
 * ``kernel.advance_car`` (one car, the reference driver's physics) and the staged batched step
-  (``step.step_range``: stage by stage over the cars) compute the same physics bit for bit.
+  (``step.step_range``: stage by stage over the cars) compute the same physics bit for bit; for a
+  fixed car the batched step's lane pass (``step.lane_substep``, SIMD over the cars) too, also on
+  random tracks (a property test), and one car, a few cars or randomised cars take the per-car path.
 * The reward is exactly the sum of its named parts, and the single env and the vector env report
   the same parts (``info["rewards"]``) along the same trajectories.
 """
@@ -15,6 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from fs_lap_env.envs.lap import FSLapEnv
+from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.models.track import track_from_segments
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.batch import CarBatch
@@ -145,6 +149,141 @@ def test_one_car_and_randomised_cars_take_the_per_car_path():
     work[:] = np.nan
     batch.step(np.full(LANE_MIN_CARS, 0.5))
     assert np.isfinite(work[lay.W_PLAIN]).all()
+
+
+def test_reward_is_the_sum_of_its_parts_and_vector_reports_the_same_parts():
+    kwargs = dict(track=SHORT_TRACK, overspeed="terminate", stall_fraction=0.2)
+    n = 3
+    vec = FSLapVectorEnv(num_envs=n, **kwargs)
+    singles = [FSLapEnv(**kwargs) for _ in range(n)]
+    vec.reset(seed=10)
+    for i, env in enumerate(singles):
+        env.reset(seed=10 + i)
+    rng = np.random.default_rng(5)
+    seen = {name: False for name in lay.REWARD_PARTS}
+    sums = [dict.fromkeys(lay.REWARD_PARTS, 0.0) for _ in range(n)]
+    done = np.zeros(n, dtype=bool)
+    for _ in range(400):
+        # car 0: the reference driver (finishes); car 1: full throttle (leaves the track);
+        # car 2: the reference with noise (slides, stalls or finishes)
+        actions = np.clip(vec.reference_actions()[:, 0] + rng.normal(0.0, 0.6, n) * [0, 0, 1], -1, 1)
+        actions[1] = 1.0
+        _, rewards, term, trunc, info = vec.step(actions[:, None].astype(np.float32))
+        for i, env in enumerate(singles):
+            if done[i]:
+                continue
+            _, r, t, tr, sinfo = env.step(actions[i:i + 1].astype(np.float32))
+            parts = sinfo["rewards"]
+            assert list(parts) == list(lay.REWARD_PARTS)
+            assert r == parts["progress"] + parts["time"] + parts["overspeed"] + parts["crash"]
+            assert rewards[i] == r
+            for name in lay.REWARD_PARTS:
+                assert info["rewards"][name][i] == parts[name]
+                seen[name] |= parts[name] != 0.0
+                sums[i][name] += parts[name]
+            done[i] = t or tr
+            if done[i]:  # the episode's sums of the parts, summed in the kernel, in both lap summaries
+                for name in lay.REWARD_PARTS:
+                    assert sinfo["lap"][f"return_{name}_s"] == sums[i][name]
+                    assert info["lap"][f"return_{name}_s"][i] == sums[i][name]
+        if done.all():
+            break
+    assert done.all()
+    assert seen["progress"] and seen["time"] and seen["crash"]
+
+
+@pytest.mark.parametrize("settings", [
+    {"random_start": True},
+    {},
+    {"start": "flying", "random_start": True},
+    {"track": "skidpad", "laps": 3, "random_start": True},
+    {"track": "acceleration", "random_start": True, "privileged_qss": True, "observe_lap_fraction": True},
+])
+def test_batched_start_equals_start_state_bit_for_bit(settings):
+    """The compiled batched reset (``start_states``) writes, car for car, the row and observation
+    that ``start_state`` + ``observe`` give from the same generator (closed, open, standing,
+    flying, multi-lap), and leaves the other cars' rows alone."""
+    from gymnasium.utils import seeding
+
+    e = LapEngine(LapConfig(**settings))
+    n = 200
+    idx = np.arange(0, n, 3)
+    states = np.full((n, lay.N_STATE), 7.0)
+    obs = np.full((n, e.obs_dim), 7.0, dtype=np.float32)
+    e.start_states([seeding.np_random(i)[0] for i in range(n)], idx, states, obs)
+    ref_rngs = [seeding.np_random(i)[0] for i in range(n)]
+    ref = np.array([e.start_state(ref_rngs[i], None) for i in idx])
+    ref_obs = np.zeros((len(idx), e.obs_dim), dtype=np.float32)
+    e.observe(ref, ref_obs)
+    np.testing.assert_array_equal(states[idx], ref)
+    np.testing.assert_array_equal(obs[idx], ref_obs)
+    others = np.setdiff1d(np.arange(n), idx)
+    assert np.all(states[others] == 7.0) and np.all(obs[others] == 7.0)
+    if settings.get("random_start"):
+        assert len(np.unique(states[idx, lay.ST_POS])) == len(idx)  # the draws are each car's own
+
+
+def test_lap_summaries_equal_lap_summary_per_car():
+    """The vector env's batched lap summaries hold, for each ended car, exactly ``lap_summary``'s
+    values (same keys, types by kind), and zeros for the others."""
+    from fs_lap_env.sim.engine import lap_summaries, lap_summary
+
+    vec = FSLapVectorEnv(num_envs=64, random_start=True, overspeed="terminate")
+    vec.reset(seed=3)
+    b = vec._batch
+    rng = np.random.default_rng(0)
+    seen = 0
+    for _ in range(400):
+        vec.step(rng.uniform(-0.2, 1.0, size=(64, 1)).astype(np.float32))
+        ended = b.terminated | b.truncated
+        if not ended.any():
+            continue
+        batched = lap_summaries(vec.engine, b.states, b.outs, ended)
+        for i in np.flatnonzero(ended):
+            one = lap_summary(vec.engine, b.states[i], b.outs[i])
+            assert list(one) == list(batched)
+            for key, value in one.items():
+                got = batched[key][i]
+                assert type(value)(got) == value or (value != value and got != got), key
+                assert batched[key].dtype == (bool if isinstance(value, bool) else
+                                              np.int64 if isinstance(value, int) else float)
+        for key in batched:
+            assert not np.any(batched[key][~ended])
+        seen += int(ended.sum())
+    assert seen > 0
+
+
+def test_kernel_choice_runs_the_faster_kernel_and_measures_again():
+    """``KernelChoice`` alternates the two kernels while it times them, then holds the one with
+    the lower median wall time, and times both again after ``hold_steps`` calls."""
+    from fs_lap_env.sim.choice import KernelChoice
+
+    now = [0.0]
+    cost = {"serial": 3.0, "parallel": 1.0}
+    calls: list[str] = []
+
+    def kernel(name):
+        def run(x):
+            calls.append(name)
+            now[0] += cost[name]
+            return x + 1
+        return run
+
+    choice = KernelChoice(kernel("serial"), kernel("parallel"), probe_steps=6, hold_steps=10,
+                          clock=lambda: now[0])
+    assert [choice(k) for k in range(6)] == [k + 1 for k in range(6)]
+    assert sorted(set(calls)) == ["parallel", "serial"] and calls.count("serial") == 3
+    calls.clear()
+    for k in range(10):
+        choice(k)
+    assert calls == ["parallel"] * 10
+    cost.update(serial=0.5)  # the machine's load changed: serial is now faster
+    for k in range(6):
+        choice(k)
+    calls.clear()
+    for k in range(10):
+        choice(k)
+    assert calls == ["serial"] * 10
 
 
 @settings(max_examples=15, deadline=None)

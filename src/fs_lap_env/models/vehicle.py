@@ -331,10 +331,10 @@ def engine_force(v: float, p: np.ndarray) -> float:
 def longitudinal_grip(v: float, kappa: float, p: np.ndarray) -> float:
     """Longitudinal tyre force available [N], reduced by lateral use with the ellipse."""
     grip = p[P_MU] * normal_force(v, p)
-    lat = p[P_CORNER_MASS] * v * v * abs(kappa)
-    # (conditional expressions, no early return: the batched step's lane loops stay vectorised)
-    left = 0.0 if lat >= grip else math.sqrt(max(grip * grip - lat * lat, 0.0))
-    return left if p[P_ELLIPSE] > 0.5 else grip
+    if p[P_ELLIPSE] > 0.5:  # (a branch, not a select: without the ellipse the sqrt is not waited for)
+        lat = p[P_CORNER_MASS] * v * v * abs(kappa)
+        return 0.0 if lat >= grip else math.sqrt(max(grip * grip - lat * lat, 0.0))
+    return grip
 
 
 @njit(cache=True, inline="always")
