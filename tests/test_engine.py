@@ -115,7 +115,8 @@ def test_advance_car_equals_the_staged_step(overspeed):
             pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
             advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
                         engine.p, outs)
-        np.testing.assert_array_equal(single[:, PHYSICS_STATE], staged.states[:, PHYSICS_STATE])
+        np.testing.assert_array_equal(single[:, PHYSICS_STATE + [lay.ST_ENERGY]],
+                                      staged.states[:, PHYSICS_STATE + [lay.ST_ENERGY]])
         np.testing.assert_array_equal(outs[:, PHYSICS_OUT], staged.outs[:, PHYSICS_OUT])
         finished_or_crashed |= (outs[:, lay.OUT_FINISHED] > 0.5) | (outs[:, lay.OUT_CRASHED] > 0.5)
     assert np.any(staged.outs[:, lay.OUT_EXCESS] > 0) or np.any(staged.states[:, lay.ST_OVER_STEPS] > 0)
@@ -313,9 +314,13 @@ def test_lane_pass_equals_advance_car_on_random_tracks(pieces, closed, overspeed
     single = staged.states.copy()
     outs = np.zeros((n, lay.N_OUT))
     rng = np.random.default_rng(seed)
+    plain_seen = 0
     for _ in range(30):
         actions = rng.uniform(-1.2, 1.2, n)
+        staged.work[lay.W_PLAIN] = np.nan
         staged.step(step_cars, engine, actions)
+        plain_seen += int(np.sum(staged.work[lay.W_PLAIN] > 0.5))
+        assert not np.isnan(staged.work[lay.W_PLAIN]).any()  # (the lane pass ran)
         for b in range(n):
             pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
             advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
@@ -330,3 +335,4 @@ def test_lane_pass_equals_advance_car_on_random_tracks(pieces, closed, overspeed
             single[ended] = fresh
             staged.outs[ended] = 0.0
             outs[ended] = 0.0
+    assert plain_seen > 0

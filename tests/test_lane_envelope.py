@@ -28,13 +28,13 @@ from fs_lap_env.models.vehicle import (
 )
 
 
-@njit(cache=True)
+@njit  # (no cache: numba keys it on this file only, not on vehicle.py's inlined envelope)
 def _scalar(pedal, v, kappa, p, out):
     for b in range(v.shape[0]):
         out[b] = pedal_accel(pedal[b], v[b], kappa[b], p)
 
 
-@njit(cache=True)
+@njit
 def _lanes(pedal, v, kappa, lane_c, out):
     c = to_fixed_tuple(lane_c, N_LANE)
     for b in range(v.shape[0]):
