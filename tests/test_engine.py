@@ -130,26 +130,24 @@ def test_advance_car_equals_the_staged_step(overspeed):
 
 def test_one_car_and_randomised_cars_take_the_per_car_path():
     """A single car or a few (below LANE_MIN_CARS) and randomised cars (each its own variant) take
-    the per-car sub-steps: the lane pass leaves its rows of the step's scratch untouched."""
+    the per-car sub-steps: the lane pass leaves its rows of the step's scratch untouched; from
+    LANE_MIN_CARS fixed cars on it fills them."""
     fixed = LapEngine(LapConfig(track="skidpad"))
     rand = LapEngine(LapConfig(track="skidpad", vehicle_randomisation={"mass": 0.1}))
     assert fixed.lane_c.shape == (N_LANE,) and rand.lane_c.shape == (0,)
-    for engine, n in [(fixed, 1), (fixed, LANE_MIN_CARS - 1), (rand, 40)]:
+    for engine, n, lanes in [(fixed, 1, False), (fixed, LANE_MIN_CARS - 1, False), (rand, 40, False),
+                             (fixed, LANE_MIN_CARS, True)]:
         batch = CarBatch(engine, n)
         batch.seed(3)
         batch.reset_cars(np.arange(n))
         work, _ = engine._work(n)
         work[:] = np.nan
         batch.step(np.full(n, 0.5))
-        assert np.isnan(work[lay.W_PLAIN]).all()
-        assert np.isfinite(work[lay.W_A0]).all()  # (the per-car path's own rows)
-    batch = CarBatch(fixed, LANE_MIN_CARS)
-    batch.seed(3)
-    batch.reset_cars(np.arange(LANE_MIN_CARS))
-    work, _ = fixed._work(LANE_MIN_CARS)
-    work[:] = np.nan
-    batch.step(np.full(LANE_MIN_CARS, 0.5))
-    assert np.isfinite(work[lay.W_PLAIN]).all()
+        if lanes:
+            assert np.isfinite(work[lay.W_PLAIN]).all()
+        else:
+            assert np.isnan(work[lay.W_PLAIN]).all()
+            assert np.isfinite(work[lay.W_A0]).all()  # (the per-car path's own rows)
 
 
 def test_reward_is_the_sum_of_its_parts_and_vector_reports_the_same_parts():
