@@ -267,6 +267,7 @@ def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
                 assert v_rew[i] == 0.0 and not v_term[i] and not v_trunc[i]
                 assert v_info["s_m"][i] == inf["s_m"] and v_info["v_m_s"][i] == inf["v_m_s"]
                 assert v_info["lap_time_s"][i] == 0.0
+                assert all(part[i] == 0.0 for part in v_info["rewards"].values())
                 assert "_lap" not in v_info or not v_info["_lap"][i]
                 ends["autoresets"] += 1
                 done[i] = False
@@ -277,6 +278,7 @@ def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
             assert bool(v_term[i]) == te and bool(v_trunc[i]) == tr
             for k in ("s_m", "v_m_s", "lap_time_s"):
                 assert v_info[k][i] == inf[k], (t, i, k)
+            assert {k: part[i] for k, part in v_info["rewards"].items()} == inf["rewards"], (t, i)
             if te or tr:
                 assert v_info["_lap"][i]
                 assert v_info["lap"].keys() == inf["lap"].keys()

@@ -21,7 +21,7 @@ from fs_lap_env.errors import EpisodeOrderError, InputError
 from fs_lap_env.models.track import Track
 from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
-from fs_lap_env.sim.batch import CarBatch
+from fs_lap_env.sim.batch import CarBatch, restarted_outputs
 from fs_lap_env.sim.engine import (
     DEFAULT_DT_S,
     DEFAULT_PREVIEW_M,
@@ -33,6 +33,8 @@ from fs_lap_env.sim.engine import (
     pedal_actions_f32,
 )
 from fs_lap_env.sim.layout import SLIDE_LOSS
+
+_NO_MASK = np.zeros(0, dtype=np.bool_)  # (restarted_outputs: no lap summaries in this step)
 
 
 class FSLapVectorEnv(VectorEnv):
@@ -127,19 +129,11 @@ class FSLapVectorEnv(VectorEnv):
         if prev_done is not None:
             idx = np.flatnonzero(prev_done)
             b.reset_cars(idx)
-            rewards[idx] = 0.0
-            terminated[idx] = False
-            truncated[idx] = False
-            info["s_m"][idx] = b.states[idx, lay.ST_POS]
-            info["v_m_s"][idx] = b.states[idx, lay.ST_V]
-            info["lap_time_s"][idx] = 0.0
-            cols[lay.INFO_R0:, idx] = 0.0
-            if "_lap" in info:
-                info["_lap"][idx] = False
-            done = terminated | truncated
-            self._prev_done = done if done.any() else None
+            n_ended = restarted_outputs(idx, b.states, rewards, terminated, truncated, cols,
+                                        info.get("_lap", _NO_MASK))
         else:
-            self._prev_done = (terminated | truncated) if b.n_ended else None
+            n_ended = b.n_ended
+        self._prev_done = (terminated | truncated) if n_ended else None
         return obs, rewards, terminated, truncated, info
 
     def track_names(self) -> list[str]:

@@ -7,10 +7,37 @@ from collections.abc import Sequence
 
 import numpy as np
 from gymnasium.utils import seeding
+from numba import njit
 
 from fs_lap_env.errors import InputError
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import LapEngine, as_actions, lap_summary
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def restarted_outputs(idx, states, rewards, terminated, truncated, info_cols, lap_mask):
+    """A next-step autoreset's outputs for the cars ``idx`` just restarted: reward 0, both flags
+    False, in ``info_cols`` (``layout.N_INFO``, cars) the fresh start's position and speed, clock 0
+    and reward parts 0, and False in ``lap_mask`` (the ended cars' mask of the lap summaries; may
+    be empty). Returns how many cars' episodes ended in the step after that (any car not in
+    ``idx``), in one pass instead of a NumPy call per array."""
+    for j in range(idx.shape[0]):
+        b = idx[j]
+        rewards[b] = 0.0
+        terminated[b] = False
+        truncated[b] = False
+        info_cols[lay.INFO_POS, b] = states[b, lay.ST_POS]
+        info_cols[lay.INFO_V, b] = states[b, lay.ST_V]
+        info_cols[lay.INFO_T, b] = 0.0
+        for k in range(len(lay.REWARD_PARTS)):
+            info_cols[lay.INFO_R0 + k, b] = 0.0
+        if lap_mask.shape[0] > 0:
+            lap_mask[b] = False
+    ended = 0
+    for b in range(terminated.shape[0]):
+        if terminated[b] or truncated[b]:
+            ended += 1
+    return ended
 
 
 class CarBatch:

@@ -347,7 +347,8 @@ class LapEngine:
         # has its own variant (``step.step_range``)
         self.lane_c = np.empty(0) if self.randomised else lane_constants(self.p)
         self._work_buf: tuple[np.ndarray, np.ndarray] | None = None
-        self._template: np.ndarray | None = None  # a one-track task's track columns (start_states)
+        self._start_args: tuple | None = None  # a one-track task's start tables (start_states)
+        self._qss_total_row: np.ndarray | None = None  # (qss_total_row)
         # serial or parallel kernel for big batches, whichever runs faster (bit-identical results)
         self._kernel_choice = KernelChoice(step_cars, step_cars_parallel)
         self.action_gain = float(config.action_gain)
@@ -610,32 +611,40 @@ class LapEngine:
             self.observe(sub, sub_obs)
             obs[idx] = sub_obs
             return
-        entry = self.pool[0]
-        tr, qss = entry.track, entry.qss
-        start = self.config.start or tr.default_start
-        L = tr.length_m
+        if self._start_args is None:  # the one track's start tables (a fixed pool never moves)
+            self._start_args = self._start_tables()
+        tr = self.pool[0].track
         n = len(idx)
-        s0 = np.zeros(n)
-        v_frac = np.ones(n)
+        s0 = np.empty(n)
+        v_frac = np.empty(n)
         if self.config.random_start:
-            s_hi = L if tr.closed else 0.9 * L
+            s_hi = tr.length_m if tr.closed else 0.9 * tr.length_m
             lo, hi = self.config.random_start_speed
             span = hi - lo
             for j in range(n):  # each car's own generator, in start_state's order (``uniform``)
                 draw = rngs[idx[j]].random
                 s0[j] = 0.0 + s_hi * draw()
                 v_frac[j] = min(lo + span * draw(), 1.0)
-        if self._template is None:  # the track's columns (layout.ST_TRACK …; a fixed pool never moves)
-            self._template = np.zeros(lay.N_STATE)
-            self.layout.write_track_columns(self._template, 0, self._time_limit(entry), self.config.laps)
-        template = self._template
-        flying = tr.closed and (start == "flying" or self.config.laps > 1)
+        else:
+            s0.fill(0.0)
+            v_frac.fill(1.0)
         t = self.layout
-        start_rows(states, idx, template, s0, v_frac, start == "standing", tr.closed, L, self.config.laps,
-                   flying, np.ascontiguousarray(tr.piece_s_m, dtype=float), np.ascontiguousarray(qss.s_m),
-                   np.ascontiguousarray(qss.t_s), np.ascontiguousarray(qss.v_m_s), entry.qss_s,
-                   entry.brake_env_v, self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.preview_m, self.p,
-                   t.qss_s, t.qss_v, obs)
+        start_rows(states, idx, *self._start_args[0], s0, v_frac, *self._start_args[1], self.cfg, t.piece_s,
+                   t.piece_kappa, t.piece_cap, self.preview_m, self.p, t.qss_s, t.qss_v, obs)
+
+    def _start_tables(self) -> tuple[tuple, tuple]:
+        """``start_rows``'s arguments for the one track of a fixed pool: (template,) and (standing,
+        closed, length, laps, flying, its piece boundaries, QSS profile and braking envelope)."""
+        entry = self.pool[0]
+        tr, qss = entry.track, entry.qss
+        start = self.config.start or tr.default_start
+        template = np.zeros(lay.N_STATE)  # the track's columns (layout.ST_TRACK …)
+        self.layout.write_track_columns(template, 0, self._time_limit(entry), self.config.laps)
+        flying = tr.closed and (start == "flying" or self.config.laps > 1)
+        return (template,), (start == "standing", tr.closed, tr.length_m, self.config.laps, flying,
+                             np.ascontiguousarray(tr.piece_s_m, dtype=float), np.ascontiguousarray(qss.s_m),
+                             np.ascontiguousarray(qss.t_s), np.ascontiguousarray(qss.v_m_s), entry.qss_s,
+                             entry.brake_env_v)
 
     # -- kernels ------------------------------------------------------------
     def observe(self, states: np.ndarray, obs: np.ndarray) -> None:
@@ -698,6 +707,15 @@ class LapEngine:
         return (self.cfg, t.piece_s, t.piece_kappa, t.piece_cap, self.car_table(states), self.lane_c,
                 t.qss_s, t.qss_t, t.qss_v, t.piece_grid, self.preview_m, t.pv_piece, t.pv_bucket, t.pv_seg,
                 t.pv_seg_obs, t.pv_cand)
+
+    def qss_total_row(self, n: int) -> np.ndarray:
+        """``qss_total_s`` for n cars, one read-only array kept for the next call (a fixed pool's
+        lap summaries)."""
+        row = self._qss_total_row
+        if row is None or row.shape[0] != n:
+            row = self._qss_total_row = np.full(n, self.qss_total_s)
+            row.flags.writeable = False
+        return row
 
     def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
@@ -774,7 +792,7 @@ def lap_summaries(engine: LapEngine, states: np.ndarray, outs: np.ndarray, ended
         for i in np.flatnonzero(ended):
             qss_total[i] = engine.entry_of(states[i]).qss_total_s(engine.config.laps)
     else:
-        qss_total = np.full(states.shape[0], engine.qss_total_s)
+        qss_total = engine.qss_total_row(states.shape[0])
     summary_rows(states, outs, ended, qss_total, rows)
     summary: dict[str, np.ndarray] = dict(zip(SUMMARY_KEYS[:N_FLAGS], rows[:N_FLAGS] > 0.5))
     summary.update(zip(SUMMARY_KEYS[N_FLAGS:], rows[N_FLAGS:]))  # (row views, in the keys' order)
