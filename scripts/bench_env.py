@@ -4,7 +4,11 @@
 2. batched env, 1024 cars: env-steps/s of FSLapVectorEnv against Gymnasium's
    CartPoleVectorEnv with 1024 envs (vector_entry_point), from the line (constant pedal) and
    with random starts (random pedals: the cars end and reset at random times, as in training);
-3. one ``rgb_array`` frame (ms).
+3. one ``rgb_array`` frame (ms);
+4. with ``--sizes 16,64,256,1024,4096``: the batched ratios (from the line, random starts) at each
+   batch size instead (FSLap's step costs a little fixed time and more per car than CartPole's;
+   CartPoleVectorEnv's NumPy calls cost more fixed time and less per env, so the ratio falls as
+   the batch grows).
 
 Each figure is the median of ``--repeats`` rounds (this machine is shared and noisy);
 within a round the two envs run back to back, in turns first, and the ratio is the
@@ -45,12 +49,48 @@ def steps_per_s_vector(env, actions, n: int) -> float:
     return n * env.num_envs / (time.perf_counter() - t)
 
 
+def pair(first_ours, run_ours, run_base):
+    """(ours, base) run back to back, ``first_ours`` deciding which goes first."""
+    if first_ours:
+        a = run_ours()
+        return a, run_base()
+    b = run_base()
+    return run_ours(), b
+
+
+def batch_sizes(sizes: list[int], repeats: int, n_steps: int) -> None:
+    """The batched ratios against CartPoleVectorEnv at each batch size (alternating rounds)."""
+    print("ratio to CartPoleVectorEnv of the same size, median (range) of alternating rounds")
+    print(f"{'envs':>6} {'from the line':>22} {'random starts':>22}")
+    for n in sizes:
+        cv = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        fv = gym.make_vec("FSLap-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        fr = gym.make_vec("FSLap-v0", num_envs=n, vectorization_mode="vector_entry_point", random_start=True)
+        line_actions = np.full((n, 1), 0.3, dtype=np.float32)
+        random_pedals = np.random.default_rng(0).uniform(-0.5, 1.0, (n, 1)).astype(np.float32)
+        cart_actions = np.ones(n, dtype=np.int64)
+        steps_per_s_vector(fv, line_actions, 3)
+        steps_per_s_vector(fr, random_pedals, 3)
+        cells = []
+        for env, actions in ((fv, line_actions), (fr, random_pedals)):
+            pairs = [pair(r % 2 == 0, lambda: steps_per_s_vector(env, actions, n_steps),
+                          lambda: steps_per_s_vector(cv, cart_actions, n_steps)) for r in range(repeats)]
+            ratios = [a / b for a, b in pairs]
+            cells.append(f"{np.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})")
+        print(f"{n:>6} {cells[0]:>22} {cells[1]:>22}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short run")
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--num-envs", type=int, default=1024)
+    ap.add_argument("--sizes", default="", help="comma-separated batch sizes: the batched ratios at each")
     args = ap.parse_args()
+    if args.sizes:
+        sizes = [int(x) for x in args.sizes.split(",")]
+        batch_sizes(sizes, 2 if args.quick else args.repeats, 30 if args.quick else 150)
+        return
     n_single = 5_000 if args.quick else 30_000
     n_vec = 50 if args.quick else 300
     repeats = 2 if args.quick else args.repeats
@@ -69,13 +109,6 @@ def main() -> None:
     steps_per_s_single(ours, lambda i: pedal, 200)  # compile and warm up
     steps_per_s_vector(fv, lap_actions, 3)
     steps_per_s_vector(fr, random_pedals, 3)
-
-    def pair(first_ours, run_ours, run_base):
-        if first_ours:
-            a = run_ours()
-            return a, run_base()
-        b = run_base()
-        return run_ours(), b
 
     single, vector, vector_random = [], [], []
     for r in range(repeats):
