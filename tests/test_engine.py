@@ -334,3 +334,19 @@ def test_lane_pass_equals_advance_car_on_random_tracks(pieces, closed, overspeed
             staged.outs[ended] = 0.0
             outs[ended] = 0.0
     assert plain_seen > 0
+
+
+def test_car_rows_are_padded_off_4k_multiples():
+    """The step's per-car rows (work, info columns) hold every car, and from 64 cars on consecutive
+    rows start 128 B apart modulo 4 KiB (``layout.car_row_width``); the engine allocates them so."""
+    for n in (1, 15, 63, 64, 70, 511, 512, 1000, 1024, 4096, 5000):
+        width = lay.car_row_width(n)
+        assert width >= n
+        if n < 64:
+            assert width == n
+        else:
+            assert (width * 8) % 4096 == 128 and width - n <= 527
+    engine = LapEngine(LapConfig(track="skidpad"))
+    work, cols = engine._work(1024)
+    assert work.shape == (lay.N_WORK, lay.car_row_width(1024)) and cols.shape[1] == work.shape[1]
+    assert work.flags.c_contiguous and cols.flags.c_contiguous

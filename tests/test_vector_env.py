@@ -241,24 +241,32 @@ def test_record_episode_statistics_matches_the_episode():
     {"track": SMALL_TRACK, "random_start": True, "vehicle": "ojaswat2020_consistent",
      "braking_lookahead": True, "throttle_lookahead": True, "exact_braking_need": True,
      "vehicle_randomisation": {"cl_a": 0.2, "mu": 0.1}},
-], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised", "small-v1", "small-exact-need"])
+    # 70 cars: the lane pass and the kernel's padded per-car rows (layout.car_row_width), the info
+    # arrays the first 70 entries of those rows
+    {"track": SMALL_TRACK, "random_start": True, "num_envs": 70},
+], ids=["small", "small-penalty", "acceleration", "small-vehicle-randomised", "small-v1", "small-exact-need",
+        "small-70-cars"])
 def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
     seed, steps = 100, 450
-    vec = FSLapVectorEnv(num_envs=N, **kwargs)
-    singles = [FSLapEnv(**kwargs) for _ in range(N)]
-    policy = CarPolicy(N)
+    kwargs = dict(kwargs)
+    n = kwargs.pop("num_envs", N)
+    vec = FSLapVectorEnv(num_envs=n, **kwargs)
+    singles = [FSLapEnv(**kwargs) for _ in range(n)]
+    policy = CarPolicy(n)
     v_obs, v_info = vec.reset(seed=seed)
     s_resets = [env.reset(seed=seed + i) for i, env in enumerate(singles)]
     for i, (o, inf) in enumerate(s_resets):
         assert np.array_equal(v_obs[i], o)
         assert v_info["s_m"][i] == inf["s_m"] and v_info["v_m_s"][i] == inf["v_m_s"]
-    done = np.zeros(N, dtype=bool)
+    done = np.zeros(n, dtype=bool)
     ends = {"finished": 0, "crashed": 0, "truncated": 0, "autoresets": 0}
     for t in range(steps):
         ref = np.array([env.reference_action()[0] for env in singles])
         np.testing.assert_array_equal(vec.reference_actions()[:, 0], ref)
         actions = policy.actions(ref)
         v_obs, v_rew, v_term, v_trunc, v_info = vec.step(actions)
+        assert all(v_info[k].shape == (n,) for k in ("s_m", "v_m_s", "lap_time_s"))
+        assert all(part.shape == (n,) for part in v_info["rewards"].values())
         for i, env in enumerate(singles):
             if done[i]:
                 # next-step autoreset: this step only resets car i

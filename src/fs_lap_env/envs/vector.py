@@ -113,7 +113,9 @@ class FSLapVectorEnv(VectorEnv):
         if not self._was_reset:
             raise EpisodeOrderError("FSLapVectorEnv step: call reset() first (no episode started yet)")
         b = self._batch
-        cols = np.empty((lay.N_INFO, self.num_envs))  # written by the kernel (layout.INFO_*)
+        n = self.num_envs
+        # written by the kernel (layout.INFO_*; rows padded, layout.car_row_width)
+        cols = np.empty((lay.N_INFO, lay.car_row_width(n)))
         terminated, truncated = b.step(actions, fresh=True, info_cols=cols)
         obs, rewards = b.obs, b.rewards
         info: dict[str, Any] = {}
@@ -121,9 +123,9 @@ class FSLapVectorEnv(VectorEnv):
             ended = terminated | truncated
             info["lap"] = lap_summaries(self.engine, b.states, b.outs, ended)
             info["_lap"] = ended
-        info["s_m"], info["v_m_s"] = cols[lay.INFO_POS], cols[lay.INFO_V]
-        info["lap_time_s"] = cols[lay.INFO_T]
-        parts = {name: cols[lay.INFO_R0 + k] for k, name in enumerate(lay.REWARD_PARTS)}
+        info["s_m"], info["v_m_s"] = cols[lay.INFO_POS, :n], cols[lay.INFO_V, :n]
+        info["lap_time_s"] = cols[lay.INFO_T, :n]
+        parts = {name: cols[lay.INFO_R0 + k, :n] for k, name in enumerate(lay.REWARD_PARTS)}
         info["rewards"] = parts
         prev_done = self._prev_done
         if prev_done is not None:

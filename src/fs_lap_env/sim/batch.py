@@ -17,10 +17,10 @@ from fs_lap_env.sim.engine import LapEngine, as_actions, lap_summary
 @njit(cache=True, error_model="numpy", _nrt=False)
 def restarted_outputs(idx, states, rewards, terminated, truncated, info_cols, lap_mask):
     """A next-step autoreset's outputs for the cars ``idx`` just restarted: reward 0, both flags
-    False, in ``info_cols`` (``layout.N_INFO``, cars) the fresh start's position and speed, clock 0
+    False, in ``info_cols`` (``layout.N_INFO``, ≥ cars) the fresh start's position and speed, clock 0
     and reward parts 0, and False in ``lap_mask`` (the ended cars' mask of the lap summaries; may
-    be empty). Returns how many cars' episodes ended in the step after that (any car not in
-    ``idx``), in one pass instead of a NumPy call per array."""
+    be empty), in one pass instead of a NumPy call per array. Returns how many cars' episodes
+    ended in this step, the restarted ones no longer counted."""
     for j in range(idx.shape[0]):
         b = idx[j]
         rewards[b] = 0.0
@@ -79,7 +79,7 @@ class CarBatch:
 
         ``fresh``: the kernel writes obs, rewards and flags into new arrays, which then become
         the batch's buffers, so a caller can hand them out without copying them.
-        ``info_cols`` (``layout.N_INFO``, n): receives every car's position, speed, clock and
+        ``info_cols`` (``layout.N_INFO``, ≥ n): receives every car's position, speed, clock and
         reward parts.
         """
         if fresh:

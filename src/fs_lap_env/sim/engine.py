@@ -659,8 +659,8 @@ class LapEngine:
              info_cols: np.ndarray | None = None) -> int:
         """Step every car with raw ``actions`` (n,), pedal = clip(gain × action); NaN refused.
 
-        ``info_cols`` (``layout.N_INFO``, n), if given, receives every car's position, speed,
-        clock and reward parts. Returns how many cars' episodes ended in this step.
+        ``info_cols`` (``layout.N_INFO``, ≥ n), if given, receives in its first n columns every car's
+        position, speed, clock and reward parts. Returns how many cars' episodes ended in this step.
         """
         n = states.shape[0]
         work, spare_cols = self._work(n)
@@ -718,10 +718,12 @@ class LapEngine:
         return row
 
     def _work(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns."""
+        """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns,
+        ``layout.car_row_width(n)`` wide."""
         bufs = self._work_buf
-        if bufs is None or bufs[0].shape[1] != n:
-            bufs = self._work_buf = (np.empty((lay.N_WORK, n)), np.empty((lay.N_INFO, n)))
+        width = lay.car_row_width(n)
+        if bufs is None or bufs[0].shape[1] != width:
+            bufs = self._work_buf = (np.empty((lay.N_WORK, width)), np.empty((lay.N_INFO, width)))
         return bufs
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4,

@@ -109,6 +109,18 @@ W_DS = 12  # its distance [m] (lane path)
 W_WORK_J = 13  # its traction energy [J] (lane path)
 N_WORK = 14
 
+
+def car_row_width(n: int) -> int:
+    """Length of each row of the step's per-car rows (``work``, ``info_cols``) for n cars [entries]:
+    n itself below 64 cars, else n rounded up to a multiple of 512 plus 16, so consecutive rows
+    start 128 B apart modulo 4 KiB. Rows a multiple of 4 KiB apart (1 024 cars: 8 KiB) give
+    element b of every row the same low 12 address bits, and the CPU then holds loads back behind
+    unrelated stores ("4K aliasing"): padded, the 1 024-car kernel step measured 4-12 % faster
+    (medians of alternating rounds, same runs). The kernels read only the first n entries."""
+    if n < 64:
+        return n
+    return n + (-n) % 512 + 16
+
 # Configuration vector.
 CF_DT = 0  # control step [s]
 CF_NSUB = 1  # sub-steps per control step

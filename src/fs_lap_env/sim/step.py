@@ -210,8 +210,9 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane
     flags and observations.
 
     ``actions`` are raw actions: pedal = clip(gain × action, −1, 1) (so ±inf clip to ±1).
-    ``work`` is a scratch array of shape (N_WORK, cars); ``info_cols`` (N_INFO, cars) receives
-    every car's position, speed, clock and reward parts (written by the thread that stepped
+    ``work`` is a scratch array of shape (N_WORK, ≥ cars); ``info_cols`` (N_INFO, ≥ cars) receives
+    every car's position, speed, clock and reward parts in its first ``cars`` columns (the engine
+    pads both, ``layout.car_row_width``) (written by the thread that stepped
     the car, so a caller need not read the rows that another core wrote).
     Returns the number of cars whose episode ended (terminated or truncated), or −1 − i when
     action i is the first NaN one, in which case nothing moved.
