@@ -25,7 +25,8 @@ from fs_lap_env.sim.batch import CarBatch
 from fs_lap_env.sim.engine import LapConfig, LapEngine
 from fs_lap_env.sim.kernel import advance_car
 from fs_lap_env.models.vehicle import N_LANE
-from fs_lap_env.sim.step import LANE_MIN_CARS, PARALLEL_MIN_CARS, step_cars, step_cars_parallel
+from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_BLOCK, PARALLEL_MIN_CARS, step_cars,
+                                 step_cars_parallel)
 
 # a short closed track whose tight corner full throttle cannot take
 SHORT_TRACK = track_from_segments("short", [
@@ -76,8 +77,8 @@ class Buffers:
 def test_parallel_kernel_equals_serial_bit_for_bit(overspeed):
     engine = LapEngine(LapConfig(track="skidpad", overspeed=overspeed, stall_fraction=0.3,
                                  observe_lap_fraction=True, privileged_qss=True))
-    n = 1000  # > PARALLEL_MIN_CARS, 15 full blocks of 64 and a partial one
-    assert n >= PARALLEL_MIN_CARS
+    n = 1000  # > PARALLEL_MIN_CARS: 3 full blocks of PARALLEL_BLOCK = 256 and a partial one
+    assert n >= PARALLEL_MIN_CARS and n > 2 * PARALLEL_BLOCK and n % PARALLEL_BLOCK >= LANE_MIN_CARS
     start = random_states(engine, n, seed=1)
     serial, parallel = Buffers(engine, start), Buffers(engine, start)
     rng = np.random.default_rng(2)
