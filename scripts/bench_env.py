@@ -6,15 +6,15 @@
    with random starts (random pedals: the cars end and reset at random times, as in training);
 3. one ``rgb_array`` frame (ms);
 4. with ``--sizes 16,64,256,1024,4096``: the batched ratios (from the line, random starts) at each
-   batch size instead (FSLap's step costs a little fixed time and more per car than CartPole's;
-   CartPoleVectorEnv's NumPy calls cost more fixed time and less per env, so the ratio falls as
-   the batch grows).
+   batch size instead (``--num-envs`` is then unused; 150 steps a round, 30 with ``--quick``).
+   FSLap's step costs a little fixed time and more per car than CartPole's; CartPoleVectorEnv's
+   NumPy calls cost more fixed time and less per env, so the ratio falls as the batch grows.
 
 Each figure is the median of ``--repeats`` rounds (this machine is shared and noisy);
 within a round the two envs run back to back, in turns first, and the ratio is the
 median of the per-round ratios (their range is shown too).
 
-    python scripts/bench_env.py [--quick]
+    python scripts/bench_env.py [--quick] [--repeats 9] [--num-envs 1024] [--sizes 16,64,256,1024]
 """
 
 from __future__ import annotations

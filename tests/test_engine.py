@@ -73,12 +73,14 @@ class Buffers:
         return [self.states, self.outs, self.rewards, self.obs, self.term, self.trunc, self.cols]
 
 
-@pytest.mark.parametrize("overspeed", ["terminate", "penalty"])
-def test_parallel_kernel_equals_serial_bit_for_bit(overspeed):
+@pytest.mark.parametrize("overspeed, n", [("terminate", 1000), ("penalty", 1000), ("terminate", 520)])
+def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n):
+    """Blocks of PARALLEL_BLOCK cars: 1000 cars end in a partial block of the lane pass, 520 in one
+    shorter than LANE_MIN_CARS (the per-car path)."""
     engine = LapEngine(LapConfig(track="skidpad", overspeed=overspeed, stall_fraction=0.3,
                                  observe_lap_fraction=True, privileged_qss=True))
-    n = 1000  # > PARALLEL_MIN_CARS: 3 full blocks of PARALLEL_BLOCK = 256 and a partial one
-    assert n >= PARALLEL_MIN_CARS and n > 2 * PARALLEL_BLOCK and n % PARALLEL_BLOCK >= LANE_MIN_CARS
+    assert n >= PARALLEL_MIN_CARS and n > 2 * PARALLEL_BLOCK
+    assert (n % PARALLEL_BLOCK >= LANE_MIN_CARS) if n == 1000 else (0 < n % PARALLEL_BLOCK < LANE_MIN_CARS)
     start = random_states(engine, n, seed=1)
     serial, parallel = Buffers(engine, start), Buffers(engine, start)
     rng = np.random.default_rng(2)
@@ -351,3 +353,4 @@ def test_car_rows_are_padded_off_4k_multiples():
     work, cols = engine._work(1024)
     assert work.shape == (lay.N_WORK, lay.car_row_width(1024)) and cols.shape[1] == work.shape[1]
     assert work.flags.c_contiguous and cols.flags.c_contiguous
+

@@ -37,6 +37,7 @@ from fs_lap_env.envs.sb3 import FSLapSB3VecEnv, make_sb3_vec_env
 from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.errors import InputError
 from fs_lap_env.models.track import track_from_segments
+from fs_lap_env.sim import layout as lay
 
 N = 4
 
@@ -266,6 +267,7 @@ def test_vector_env_equals_single_envs_through_episode_ends(kwargs):
         actions = policy.actions(ref)
         v_obs, v_rew, v_term, v_trunc, v_info = vec.step(actions)
         assert all(v_info[k].shape == (n,) for k in ("s_m", "v_m_s", "lap_time_s"))
+        assert v_info["s_m"].base.shape == (lay.N_INFO, lay.car_row_width(n))  # the kernel's padded rows
         assert all(part.shape == (n,) for part in v_info["rewards"].values())
         for i, env in enumerate(singles):
             if done[i]:

@@ -3,12 +3,11 @@
 import os as _os
 
 # Numba's OpenMP threads spin while waiting by default; on a small shared machine the
-# spinning steals the cores the other threads need (17x slower measured on 2 cores; two
-# 1 024-car vector envs at once with bounded spinning, GOMP_SPINCOUNT=100000: 1.4 M env-steps/s
-# each, against 7.7-8.2 M waiting passively). So they wait passively unless the user chose a
-# policy or a spin count (a dedicated machine may: docs/environment.md, "Speed").
-if "OMP_WAIT_POLICY" not in _os.environ and "GOMP_SPINCOUNT" not in _os.environ:
-    _os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+# spinning steals the cores the other threads need (17x slower measured on 2 cores; two 1 024-car
+# vector envs at once with GOMP_SPINCOUNT=100000: 1.4 M env-steps/s each, against 7.7-8.2 M
+# waiting passively). GNU libgomp still honours a GOMP_SPINCOUNT the user sets (opt-in for a
+# machine the job has to itself: docs/environment.md, "Speed").
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from fs_lap_env.errors import InputError  # noqa: E402
 from fs_lap_env.solvers.qss_grid import QSSResult, batch_lap_times, lap_time, solve_qss

@@ -229,10 +229,12 @@ def step_cars(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane
 # Below this the threads' start-up (~15 µs with passive OpenMP waiting) costs more than they
 # save (measured on 2 cores: the cross-over is at 400-500 cars; more cores move it down).
 PARALLEL_MIN_CARS = 512
-# Cars per block of the parallel kernel. Each block's lane passes have a set-up cost: with 64-car
-# blocks the serial kernel ran 1.27 × slower on 1 024 cars than in one block, and the parallel one
-# (2 threads, bounded spinning, idle host) 57.5 against 49.9 µs with 256-car blocks (best rounds).
-PARALLEL_BLOCK = 256
+# Cars per block of the parallel kernel. Each block's lane passes have a set-up cost (the serial
+# kernel in 64-car blocks ran 1.27 × slower on 1 024 cars than in one block); fewer, bigger blocks
+# leave cores idle on a bigger machine. The parallel kernel on 1 024 cars, 2 threads with bounded
+# spinning (GOMP_SPINCOUNT=100000), best rounds of one run: blocks of 64 cars 91.7 µs, 128 86.9,
+# 256 81.6, 512 81.9; 128 keeps 8 blocks for 1 024 cars.
+PARALLEL_BLOCK = 128
 
 
 @njit(parallel=True, **_KERNEL)
