@@ -98,6 +98,18 @@ def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n):
     assert np.any(serial.states[:, lay.ST_OVER_STEPS] > 0)
 
 
+def advance_each_car_and_compare(engine, actions, single, outs, staged):
+    """Advance every car of ``single`` one step by ``kernel.advance_car`` (outputs into ``outs``) and
+    assert its physics state, energy and outputs equal the staged step's (``staged``), bit for bit."""
+    for b in range(single.shape[0]):
+        pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
+        advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
+                    engine.p, outs)
+    np.testing.assert_array_equal(single[:, PHYSICS_STATE + [lay.ST_ENERGY]],
+                                  staged.states[:, PHYSICS_STATE + [lay.ST_ENERGY]])
+    np.testing.assert_array_equal(outs[:, PHYSICS_OUT], staged.outs[:, PHYSICS_OUT])
+
+
 @pytest.mark.parametrize("overspeed", ["terminate", "penalty"])
 def test_advance_car_equals_the_staged_step(overspeed):
     engine = LapEngine(LapConfig(track="fb2020_endurance", overspeed=overspeed, action_gain=2.0))
@@ -114,13 +126,7 @@ def test_advance_car_equals_the_staged_step(overspeed):
         moving = (staged.outs[:, lay.OUT_FINISHED] < 0.5) & (staged.outs[:, lay.OUT_CRASHED] < 0.5)
         plain_seen += int(np.sum(staged.work[lay.W_PLAIN][moving] > 0.5))
         general_seen += int(np.sum(staged.work[lay.W_PLAIN][moving] < 0.5))
-        for b in range(n):
-            pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
-            advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
-                        engine.p, outs)
-        np.testing.assert_array_equal(single[:, PHYSICS_STATE + [lay.ST_ENERGY]],
-                                      staged.states[:, PHYSICS_STATE + [lay.ST_ENERGY]])
-        np.testing.assert_array_equal(outs[:, PHYSICS_OUT], staged.outs[:, PHYSICS_OUT])
+        advance_each_car_and_compare(engine, actions, single, outs, staged)
         finished_or_crashed |= (outs[:, lay.OUT_FINISHED] > 0.5) | (outs[:, lay.OUT_CRASHED] > 0.5)
     assert np.any(staged.outs[:, lay.OUT_EXCESS] > 0) or np.any(staged.states[:, lay.ST_OVER_STEPS] > 0)
     if overspeed == "terminate":
@@ -322,13 +328,7 @@ def test_lane_pass_equals_advance_car_on_random_tracks(pieces, closed, overspeed
         staged.step(step_cars, engine, actions)
         plain_seen += int(np.sum(staged.work[lay.W_PLAIN] > 0.5))
         assert not np.isnan(staged.work[lay.W_PLAIN]).any()  # (the lane pass ran)
-        for b in range(n):
-            pedal = min(max(engine.action_gain * actions[b], -1.0), 1.0)
-            advance_car(single, b, pedal, engine.cfg, engine.piece_s, engine.piece_kappa, engine.piece_cap,
-                        engine.p, outs)
-        np.testing.assert_array_equal(single[:, PHYSICS_STATE + [lay.ST_ENERGY]],
-                                      staged.states[:, PHYSICS_STATE + [lay.ST_ENERGY]])
-        np.testing.assert_array_equal(outs[:, PHYSICS_OUT], staged.outs[:, PHYSICS_OUT])
+        advance_each_car_and_compare(engine, actions, single, outs, staged)
         ended = staged.term | staged.trunc
         if ended.any():  # fresh states for the cars whose episode ended (both copies alike)
             fresh = random_states(engine, int(ended.sum()), seed=int(rng.integers(2**31)))

@@ -12,6 +12,7 @@ from numba import njit
 from fs_lap_env.errors import InputError
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import LapEngine, as_actions, lap_summary
+from fs_lap_env.sim.episode import count_ended
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -33,11 +34,7 @@ def restarted_outputs(idx, states, rewards, terminated, truncated, info_cols, la
             info_cols[lay.INFO_R0 + k, b] = 0.0
         if lap_mask.shape[0] > 0:
             lap_mask[b] = False
-    ended = 0
-    for b in range(terminated.shape[0]):
-        if terminated[b] or truncated[b]:
-            ended += 1
-    return ended
+    return count_ended(terminated, truncated)
 
 
 class CarBatch:
