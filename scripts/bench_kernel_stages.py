@@ -4,14 +4,18 @@ For ``--num-envs`` cars of the default task (fb2020, one fixed car: the lane ste
 (constant pedal 0.3, after 30 steps) and with random starts and pedals:
 
 * ``kernel``: ``step_cars``, the serial kernel, as the vector env calls it;
-* ``parallel``: ``step_cars_parallel`` in back-to-back calls (OpenMP loaded as the package loads it,
+* ``parallel``: ``step_cars_threaded`` (the parallel kernel, one block per thread) in back-to-back calls (OpenMP loaded as the package loads it,
   with its bounded spin unless ``GOMP_SPINCOUNT`` is set);
 * ``sub-steps``: ``lane_substeps`` (both sub-steps' physics), ``reward parts``: ``end_step`` of
   every car, ``observation``: ``observe_cars_lane``, each called as a function of its own on the
   same states (their sum exceeds ``kernel`` a little: each stage then starts with cold rows).
 
 Each figure is the median over ``--repeats`` rounds of the median of 100 calls; the cars' state is
-restored before each call. Compare two versions of the code by running this script in
+restored before each call, except in the rows ``… on``, whose 100 calls step the cars on from the
+restored state as an env does. The restore writes the state rows from the main thread's core, and the
+parallel kernel's other thread must then fetch its half of them: with it, the parallel kernel's figure
+is pessimistic (one run each, 1 024 cars from the line on 2 cores: 113.7 µs with the restore, 61.4 µs
+without). Compare two versions of the code by running this script in
 alternating processes (``PYTHONPATH=<other tree>/src``).
 
     python scripts/bench_kernel_stages.py [--repeats 11] [--num-envs 1024]
@@ -32,7 +36,7 @@ from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.episode import end_step
 from fs_lap_env.sim.kernel import begin_step
 from fs_lap_env.sim.observe import observe_cars_lane
-from fs_lap_env.sim.step import lane_substeps, step_cars, step_cars_parallel
+from fs_lap_env.sim.step import lane_substeps, step_cars, step_cars_threaded
 
 _K = dict(error_model="numpy", _nrt=False)
 
@@ -92,18 +96,27 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=1024)
     a = ap.parse_args()
     load_threads()
-    stages = {"kernel": step_cars, "parallel": step_cars_parallel, "sub-steps": substeps,
+    stages = {"kernel": step_cars, "parallel": step_cars_threaded, "sub-steps": substeps,
               "reward parts": reward_parts, "observation": observation}
+    stepping_on = {"kernel … on": step_cars, "parallel … on": step_cars_threaded}
     print(f"µs per step of {a.num_envs} cars, median of {a.repeats} rounds (median of 100 calls each)")
     print(f"{'':14}{'from the line':>16}{'random starts':>16}")
-    cells: dict[str, list[str]] = {name: [] for name in stages}
+    cells: dict[str, list[str]] = {name: [] for name in (*stages, *stepping_on)}
     for random_start in (False, True):
         args, states0 = kernel_args(a.num_envs, random_start)
         for fn in stages.values():
             args[0][:] = states0
             fn(*args)
-        times: dict[str, list[float]] = {name: [] for name in stages}
+        times: dict[str, list[float]] = {name: [] for name in (*stages, *stepping_on)}
         for _ in range(a.repeats):
+            for name, fn in stepping_on.items():
+                args[0][:] = states0
+                ts = []
+                for _ in range(100):
+                    t0 = time.perf_counter()
+                    fn(*args)
+                    ts.append(time.perf_counter() - t0)
+                times[name].append(float(np.median(ts)) * 1e6)
             for name, fn in stages.items():
                 ts = []
                 for _ in range(100):
@@ -112,7 +125,7 @@ def main() -> None:
                     fn(*args)
                     ts.append(time.perf_counter() - t0)
                 times[name].append(float(np.median(ts)) * 1e6)
-        for name in stages:
+        for name in times:
             cells[name].append(f"{np.median(times[name]):.1f}")
     for name, (line, rand) in cells.items():
         print(f"{name:14}{line:>16}{rand:>16}")

@@ -1,7 +1,8 @@
 """Parity of the engine's code paths (issue 7 §4).
 
-* The parallel batched kernel gives bit for bit what the serial one gives, on ≥ 512 cars (more
-  than one block, a partial last block), through crashes, finishes and slides.
+* The parallel batched kernel gives bit for bit what the serial one gives, on ≥ 512 cars (one
+  block per thread, a partial last block; one thread), through crashes, finishes and slides; any
+  partition of the cars into lane blocks gives the one-block step.
 * ``kernel.advance_car`` (one car, the reference driver's physics) and the staged batched step
   (``step.step_range``: stage by stage over the cars) compute the same physics bit for bit; for a
   fixed car the batched step's lane pass (``step.lane_substeps``, SIMD over the cars) too, also on
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import os
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -27,8 +29,8 @@ from fs_lap_env.sim.batch import CarBatch
 from fs_lap_env.sim.engine import LapConfig, LapEngine
 from fs_lap_env.sim.kernel import advance_car
 from fs_lap_env.models.vehicle import N_LANE
-from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_BLOCK, PARALLEL_MIN_CARS, step_cars,
-                                 step_cars_parallel)
+from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_BLOCK, PARALLEL_MIN_CARS, lane_step_range,
+                                 parallel_block_cars, step_cars, step_cars_parallel, step_cars_threaded)
 
 # a short closed track whose tight corner full throttle cannot take
 SHORT_TRACK = track_from_segments("short", [
@@ -75,29 +77,81 @@ class Buffers:
         return [self.states, self.outs, self.rewards, self.obs, self.term, self.trunc, self.cols]
 
 
-@pytest.mark.parametrize("overspeed, n", [("terminate", 1000), ("penalty", 1000), ("terminate", 520)])
-def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n):
-    """Blocks of PARALLEL_BLOCK cars: 1000 cars end in a partial block of the lane pass, 520 in one
-    shorter than LANE_MIN_CARS (the per-car path)."""
+@pytest.mark.parametrize("overspeed, n, threads, block", [
+    ("terminate", 1000, 2, None), ("penalty", 1000, 2, None), ("terminate", 520, 2, None),
+    ("terminate", 1000, 1, None), ("penalty", 520, 2, 128)])
+def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n, threads, block):
+    """One block per thread (``step_cars_threaded``): 1000 cars on 2 threads are blocks of 512 and
+    488 cars (a partial block of the lane pass), 520 cars 272 and 248; on 1 thread one block. Blocks
+    of 128 cars (the old fixed size) end in one of 8, shorter than LANE_MIN_CARS (the per-car path)."""
+    threads = min(threads, numba.config.NUMBA_NUM_THREADS)
     engine = LapEngine(LapConfig(track="skidpad", overspeed=overspeed, stall_fraction=0.3,
                                  observe_lap_fraction=True, privileged_qss=True))
-    assert n >= PARALLEL_MIN_CARS and n > 2 * PARALLEL_BLOCK
-    assert (n % PARALLEL_BLOCK >= LANE_MIN_CARS) if n == 1000 else (0 < n % PARALLEL_BLOCK < LANE_MIN_CARS)
+    assert n >= PARALLEL_MIN_CARS
+    if block is not None:
+        assert 0 < n % block < LANE_MIN_CARS
     start = random_states(engine, n, seed=1)
     serial, parallel = Buffers(engine, start), Buffers(engine, start)
+
+    def kernel(*args):
+        return step_cars_threaded(*args) if block is None else step_cars_parallel(*args, block)
+
     rng = np.random.default_rng(2)
     ended_total = 0
-    for _ in range(60):
-        actions = rng.uniform(-1.5, 1.5, n)
-        ended_s = serial.step(step_cars, engine, actions)
-        ended_p = parallel.step(step_cars_parallel, engine, actions)
-        assert ended_s == ended_p
-        ended_total += ended_s
-        for a, b in zip(serial.arrays(), parallel.arrays()):
-            np.testing.assert_array_equal(a, b)
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        for _ in range(60):
+            actions = rng.uniform(-1.5, 1.5, n)
+            ended_s = serial.step(step_cars, engine, actions)
+            ended_p = parallel.step(kernel, engine, actions)
+            assert ended_s == ended_p
+            ended_total += ended_s
+            for a, b in zip(serial.arrays(), parallel.arrays()):
+                np.testing.assert_array_equal(a, b)
+    finally:
+        numba.set_num_threads(before)
     # the comparison covered episode ends and slides
     assert ended_total > 0
     assert np.any(serial.states[:, lay.ST_OVER_STEPS] > 0)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3, 4, 8, 16, 64])
+def test_parallel_blocks_cover_every_car_once(threads):
+    """``parallel_block_cars``: at most one block per thread, each a multiple of 16 cars and at least
+    PARALLEL_BLOCK (the last one may be shorter), together exactly the cars 0 … n − 1."""
+    for n in [1, 15, 16, 127, 128, 129, 500, 512, 520, 900, 1000, 1024, 1030, 4096, 10_007]:
+        size = parallel_block_cars(n, threads)
+        assert size % 16 == 0 and size >= PARALLEL_BLOCK
+        blocks = [(b0, min(b0 + size, n)) for b0 in range(0, n, size)]
+        assert len(blocks) <= threads
+        assert blocks[0][0] == 0 and blocks[-1][1] == n
+        assert all(lo < hi and hi == nxt for (lo, hi), (nxt, _) in zip(blocks, blocks[1:] + [(n, n)]))
+
+
+def test_any_partition_of_the_cars_gives_the_same_step():
+    """The cars are independent: the lane step run over any partition of them into blocks (of 16 cars
+    or more, as the parallel kernel's blocks are) gives bit for bit the one-block step."""
+    engine = LapEngine(LapConfig(track="fb2020_endurance", overspeed="penalty", stall_fraction=0.3))
+    n = 300
+    start = random_states(engine, n, seed=5)
+    whole, parts = Buffers(engine, start), Buffers(engine, start)
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        actions = rng.uniform(-1.5, 1.5, n)
+        whole.step(step_cars, engine, actions)
+        cuts = np.sort(rng.choice(np.arange(LANE_MIN_CARS, n - LANE_MIN_CARS), 3, replace=False))
+        edges = [0]
+        for c in cuts:  # blocks of at least LANE_MIN_CARS cars
+            if c - edges[-1] >= LANE_MIN_CARS and n - c >= LANE_MIN_CARS:
+                edges.append(int(c))
+        edges.append(n)
+        tables = kernel_args(engine, parts.states)
+        for b0, b1 in zip(edges, edges[1:]):
+            lane_step_range(b0, b1, parts.states, actions, *tables, parts.outs, parts.rewards, parts.obs,
+                            parts.work, parts.term, parts.trunc, parts.cols)
+        for a, b in zip(whole.arrays(), parts.arrays()):
+            np.testing.assert_array_equal(a, b)
 
 
 def advance_each_car_and_compare(engine, actions, single, outs, staged):

@@ -30,7 +30,7 @@ from fs_lap_env.sim.observe import observe_cars_tabled
 from fs_lap_env.sim.packing import PackedTracks, TrackEntry, prepare_track, track_digest
 from fs_lap_env.sim.packing import piece_grid  # noqa: F401  (re-exported: its old home)
 from fs_lap_env.sim.reset import start_rows
-from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_MIN_CARS, step_cars, step_cars_parallel,
+from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_MIN_CARS, step_cars, step_cars_threaded,
                                   step_cars_per_car)
 from fs_lap_env.sim.summary import N_FLAGS, ROW_OVERSPEED_STEPS, SUMMARY_KEYS, summary_rows
 from fs_lap_env.solvers.qss_grid import QSSResult
@@ -352,7 +352,7 @@ class LapEngine:
         self._start_args: tuple | None = None  # a one-track task's start tables (start_states)
         self._qss_total_row: np.ndarray | None = None  # (qss_total_row)
         # serial or parallel kernel for big batches, whichever runs faster (bit-identical results)
-        self._kernel_choice = KernelChoice(step_cars, step_cars_parallel, prepare=load_threads)
+        self._kernel_choice = KernelChoice(step_cars, step_cars_threaded, prepare=load_threads)
         self.action_gain = float(config.action_gain)
         self.time_limit_s = self._time_limit(first)
         tr = self.track

@@ -16,7 +16,7 @@ inline ``models.vehicle`` and ``layout`` too. After changing any of those, delet
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from fs_lap_env.models.vehicle import N_LANE, pedal_accel_lane
@@ -305,26 +305,51 @@ def step_cars_per_car(states, actions, cfg, piece_s, piece_kappa, piece_cap, car
 # Below this the threads' start-up (~15 µs with passive OpenMP waiting) costs more than they
 # save (measured on 2 cores: the cross-over is at 400-500 cars; more cores move it down).
 PARALLEL_MIN_CARS = 512
-# Cars per block of the parallel kernel. Each block's lane passes have a set-up cost (the serial
-# kernel in 64-car blocks ran 1.27 × slower on 1 024 cars than in one block); fewer, bigger blocks
-# leave cores idle on a bigger machine. The parallel kernel on 1 024 cars, 2 threads with bounded
-# spinning (GOMP_SPINCOUNT=100000), best rounds of one run: blocks of 64 cars 91.7 µs, 128 86.9,
-# 256 81.6, 512 81.9; 128 keeps 8 blocks for 1 024 cars.
+# The fewest cars per block of the parallel kernel. Each block's lane passes have a set-up cost
+# (the serial kernel run in blocks of 128 cars measured 124.9 µs per 1 024-car step, in one block
+# 113.1 µs, same process), so each thread takes one contiguous block (``parallel_block_cars``), but
+# none smaller than this.
 PARALLEL_BLOCK = 128
+
+
+def parallel_block_cars(n: int, threads: int) -> int:
+    """Cars per block of the parallel kernel for ``n`` cars on ``threads`` threads: one block per
+    thread, n / threads rounded up to a multiple of 16 cars (a block's rows then start on a 128 B
+    boundary of the work rows), and at least ``PARALLEL_BLOCK``.
+
+    Numba's OpenMP loop hands each thread a contiguous run of blocks anyway, so more, smaller blocks
+    only add each block's set-up: on 2 cores, 1 024 cars from the line, the vector env step measured
+    75.8 µs in two blocks of 512 cars against 81.1 µs in eight of 128 (medians of 11 alternating
+    rounds, same process; CartPoleVectorEnv 132.0 µs). The cars are independent, so any partition
+    gives the same numbers (tested)."""
+    per_thread = (n + threads - 1) // max(threads, 1)
+    per_thread = (per_thread + 15) // 16 * 16
+    return max(per_thread, PARALLEL_BLOCK)
 
 
 @njit(parallel=True, **_KERNEL)
 def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t,
                        qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs,
-                       rewards, obs, terminated, truncated, work, info_cols):
-    """``step_cars`` with the cars spread over the CPU cores, in blocks of ``PARALLEL_BLOCK`` cars."""
+                       rewards, obs, terminated, truncated, work, info_cols, block_cars):
+    """``step_cars`` with the cars spread over the CPU cores, in blocks of ``block_cars`` cars (any
+    size ≥ 1 gives the same numbers; ``step_cars_threaded`` passes ``parallel_block_cars``'s).
+    (The block size is an argument: ``numba.get_num_threads()`` in the kernel would keep it out of
+    Numba's on-disk cache.)"""
     bad = first_nan(actions)
     if bad >= 0:
         return -1 - bad
     n = states.shape[0]
-    for blk in prange((n + PARALLEL_BLOCK - 1) // PARALLEL_BLOCK):
-        b0 = blk * PARALLEL_BLOCK
-        step_range(b0, min(b0 + PARALLEL_BLOCK, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
+    size = max(block_cars, 1)
+    for blk in prange((n + size - 1) // size):
+        b0 = blk * size
+        step_range(b0, min(b0 + size, n), states, actions, cfg, piece_s, piece_kappa, piece_cap,
                    car_p, lane_c, qss_s, qss_t, qss_v, piece_grid, preview_m, pv_piece, pv_bucket, pv_seg,
                    pv_seg_obs, pv_cand, outs, rewards, obs, work, terminated, truncated, info_cols)
     return count_ended(terminated, truncated)
+
+
+def step_cars_threaded(*args) -> int:
+    """``step_cars_parallel`` on ``step_cars``'s arguments, one block per thread of
+    ``numba.get_num_threads()`` (``parallel_block_cars``): the parallel kernel that
+    ``sim.choice.KernelChoice`` weighs against ``step_cars``."""
+    return step_cars_parallel(*args, parallel_block_cars(args[0].shape[0], get_num_threads()))
