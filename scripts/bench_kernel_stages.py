@@ -4,8 +4,9 @@ For ``--num-envs`` cars of the default task (fb2020, one fixed car: the lane ste
 (constant pedal 0.3, after 30 steps) and with random starts and pedals:
 
 * ``kernel``: ``step_cars``, the serial kernel, as the vector env calls it;
-* ``parallel``: ``step_cars_threaded`` (the parallel kernel, one block per thread) in back-to-back calls (OpenMP loaded as the package loads it,
-  with its bounded spin unless ``GOMP_SPINCOUNT`` is set);
+* ``parallel``: ``step_cars_threaded`` (the parallel kernel, one block per thread) in back-to-back
+  calls (OpenMP loaded as the package loads it, with its bounded spin unless ``GOMP_SPINCOUNT`` is
+  set);
 * ``sub-steps``: ``lane_substeps`` (both sub-steps' physics), ``reward parts``: ``end_step`` of
   every car, ``observation``: ``observe_cars_lane``, each called as a function of its own on the
   same states (their sum exceeds ``kernel`` a little: each stage then starts with cold rows).

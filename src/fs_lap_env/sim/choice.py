@@ -17,6 +17,14 @@ kernel was held even where back-to-back parallel steps were faster. A run's firs
 still pays it; the median of the runs does not see it. The first decision holds for only
 ``first_hold_steps`` calls: its calls also load the compiled kernels and first touch the batch's
 memory, and in a benchmark it fell either way.
+
+The later ones hold for ``hold_steps`` = 500 calls (was 2 000). On this shared 2-core host the second
+core's speed changes from one second to the next: in one process the parallel 1 024-car kernel took
+77-85 µs for three rounds and 61-67 µs after, the serial one 101-108 µs throughout (same moments).
+A probe in a slow spell saw both kernels at ~105 µs, chose the serial one, and held it for 2 000
+steps, seven rounds of ``scripts/bench_env.py``, at 1.11-1.15 × CartPoleVectorEnv against 1.6-1.7 ×
+with the parallel one. A probe costs its 8 calls of the slower kernel: ~1 % of 500 steps at the
+35 µs that separate them here.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from collections.abc import Callable
 class KernelChoice:
     """The faster of two interchangeable kernels, by wall time measured on the calls themselves."""
 
-    def __init__(self, serial: Callable, parallel: Callable, probe_steps: int = 16, hold_steps: int = 2000,
+    def __init__(self, serial: Callable, parallel: Callable, probe_steps: int = 16, hold_steps: int = 500,
                  run_calls: int = 4, first_hold_steps: int = 100,
                  clock: Callable[[], float] = time.perf_counter, prepare: Callable[[], None] | None = None):
         """``prepare`` (if given) runs once, before the parallel kernel's first call (the engine's:
