@@ -13,11 +13,11 @@ For ``--num-envs`` cars of the default task (fb2020, one fixed car: the lane ste
 
 Each figure is the median over ``--repeats`` rounds of the median of 100 calls; the cars' state is
 restored before each call, except in the rows ``… on``, whose 100 calls step the cars on from the
-restored state as an env does. The restore writes the state rows from the main thread's core, and the
-parallel kernel's other thread must then fetch its half of them: with it, the parallel kernel's figure
-is pessimistic (one run each, 1 024 cars from the line on 2 cores: 113.7 µs with the restore, 61.4 µs
-without). Compare two versions of the code by running this script in
-alternating processes (``PYTHONPATH=<other tree>/src``).
+restored state (without restarting the cars whose episodes end, so with random starts their work
+shrinks a little). The restore writes the state rows from the main thread's core, which the parallel
+kernel's other thread then fetches; in one process the two rows differed little (from the line 94.1
+µs restored against 91.1 stepping on, random starts 79.3 against 85.0). Compare two versions of the
+code by running this script in alternating processes (``PYTHONPATH=<other tree>/src``).
 
     python scripts/bench_kernel_stages.py [--repeats 11] [--num-envs 1024]
 """

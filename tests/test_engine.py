@@ -116,6 +116,22 @@ def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n, threads, block)
     assert np.any(serial.states[:, lay.ST_OVER_STEPS] > 0)
 
 
+def test_the_parallel_kernel_gets_one_block_per_thread(monkeypatch):
+    """``step_cars_threaded`` passes ``parallel_block_cars`` of the batch and the current thread count
+    (parity holds for any block size, so only this shows which one the engine runs)."""
+    import fs_lap_env.sim.step as step_module
+
+    seen = []
+    monkeypatch.setattr(step_module, "step_cars_parallel", lambda *args: seen.append(args[-1]) or 0)
+    states = np.zeros((1000, lay.N_STATE))
+    assert step_cars_threaded(states, *range(24)) == 0
+    assert seen == [parallel_block_cars(1000, numba.get_num_threads())]
+    # the block sizes the parity test's docstring names, and on a bigger machine
+    assert [parallel_block_cars(n, t) for n, t in [(1000, 2), (520, 2), (1000, 1), (1024, 8), (900, 8),
+                                                   (1030, 8), (100, 2), (1041, 0)]] == \
+        [512, 272, 1008, 128, 128, 144, 128, 1056]
+
+
 @pytest.mark.parametrize("threads", [1, 2, 3, 4, 8, 16, 64])
 def test_parallel_blocks_cover_every_car_once(threads):
     """``parallel_block_cars``: at most one block per thread, each a multiple of 16 cars and at least
@@ -130,8 +146,10 @@ def test_parallel_blocks_cover_every_car_once(threads):
 
 
 def test_any_partition_of_the_cars_gives_the_same_step():
-    """The cars are independent: the lane step run over any partition of them into blocks (of 16 cars
-    or more, as the parallel kernel's blocks are) gives bit for bit the one-block step."""
+    """The cars are independent: the lane step run over any partition of them into blocks of 16 cars
+    or more gives bit for bit the one-block step, through slides. (A shorter block, such as the last
+    one of the parallel kernel can be, takes the per-car path: the parity test's 128-car blocks
+    cover it.)"""
     engine = LapEngine(LapConfig(track="fb2020_endurance", overspeed="penalty", stall_fraction=0.3))
     n = 300
     start = random_states(engine, n, seed=5)
@@ -152,6 +170,7 @@ def test_any_partition_of_the_cars_gives_the_same_step():
                             parts.work, parts.term, parts.trunc, parts.cols)
         for a, b in zip(whole.arrays(), parts.arrays()):
             np.testing.assert_array_equal(a, b)
+    assert np.any(whole.states[:, lay.ST_OVER_STEPS] > 0)  # slides were compared too
 
 
 def advance_each_car_and_compare(engine, actions, single, outs, staged):

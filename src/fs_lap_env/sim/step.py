@@ -2,7 +2,8 @@
 
 ``step_cars`` advances any number of cars by one control step in one compiled call (the
 single env calls it with one car, the vector envs with all of theirs); ``step_cars_parallel``
-spreads the cars over the CPU cores and gives bit-identical results (tested).
+spreads the cars over the CPU cores in blocks and gives bit-identical results (tested), and
+``step_cars_threaded`` calls it with one block per thread (the engine's parallel kernel).
 Each car drives its own track of the packed layout (``layout``'s note; ``sim.packing``).
 
 Numba's on-disk cache of a compiled function is keyed on its own file only, not on the files of the
@@ -19,6 +20,7 @@ import numpy as np
 from numba import get_num_threads, njit, prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from fs_lap_env._openmp import load_threads
 from fs_lap_env.models.vehicle import N_LANE, pedal_accel_lane
 from fs_lap_env.sim.episode import count_ended, end_step
 from fs_lap_env.sim.kernel import (
@@ -314,15 +316,16 @@ PARALLEL_BLOCK = 128
 
 def parallel_block_cars(n: int, threads: int) -> int:
     """Cars per block of the parallel kernel for ``n`` cars on ``threads`` threads: one block per
-    thread, n / threads rounded up to a multiple of 16 cars (a block's rows then start on a 128 B
-    boundary of the work rows), and at least ``PARALLEL_BLOCK``.
+    thread, n / threads rounded up to a multiple of 16 cars (a block then starts 128 B into each
+    work row, counted from the row's start), and at least ``PARALLEL_BLOCK``.
 
     Numba's OpenMP loop hands each thread a contiguous run of blocks anyway, so more, smaller blocks
     only add each block's set-up: on 2 cores, 1 024 cars from the line, the vector env step measured
     75.8 µs in two blocks of 512 cars against 81.1 µs in eight of 128 (medians of 11 alternating
     rounds, same process; CartPoleVectorEnv 132.0 µs). The cars are independent, so any partition
     gives the same numbers (tested)."""
-    per_thread = (n + threads - 1) // max(threads, 1)
+    threads = max(threads, 1)
+    per_thread = (n + threads - 1) // threads
     per_thread = (per_thread + 15) // 16 * 16
     return max(per_thread, PARALLEL_BLOCK)
 
@@ -351,5 +354,8 @@ def step_cars_parallel(states, actions, cfg, piece_s, piece_kappa, piece_cap, ca
 def step_cars_threaded(*args) -> int:
     """``step_cars_parallel`` on ``step_cars``'s arguments, one block per thread of
     ``numba.get_num_threads()`` (``parallel_block_cars``): the parallel kernel that
-    ``sim.choice.KernelChoice`` weighs against ``step_cars``."""
+    ``sim.choice.KernelChoice`` weighs against ``step_cars``. Loads the threading layer the package's
+    way first (``_openmp.load_threads``, a no-op after the first call): an engine unpickled in a new
+    process has no ``KernelChoice`` hook left to do it. (``get_num_threads`` costs ~1 µs a call.)"""
+    load_threads()
     return step_cars_parallel(*args, parallel_block_cars(args[0].shape[0], get_num_threads()))
