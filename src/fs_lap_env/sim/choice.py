@@ -19,12 +19,12 @@ still pays it; the median of the runs does not see it. The first decision holds 
 memory, and in a benchmark it fell either way.
 
 The later ones hold for ``hold_steps`` = 500 calls (was 2 000). On this shared 2-core host the second
-core's speed changes from one second to the next: in one process the parallel 1 024-car kernel took
-77-86 µs for three rounds and 61-67 µs after, the serial one 101-108 µs throughout (same moments).
-A probe in a slow spell saw both kernels at ~105 µs, chose the serial one, and held it for 2 000
-steps, seven rounds of ``scripts/bench_env.py``, at 1.11-1.15 × CartPoleVectorEnv against 1.6-1.7 ×
-with the parallel one. A probe costs its 8 calls of the slower kernel: ~1 % of 500 steps at the
-35 µs that separate them here.
+core's speed changes in spells of tenths of a second to seconds: in one process the parallel
+1 024-car kernel took 77-86 µs for three rounds and 61-67 µs after, the serial one 101-108 µs
+throughout (same moments). A probe in a slow spell saw both kernels at ~105 µs, chose the serial
+one, and held it for 2 000 steps, seven rounds of ``scripts/bench_env.py``, at 1.11-1.15 ×
+CartPoleVectorEnv against 1.6-1.7 × with the parallel one. A probe costs its 8 calls of the slower
+kernel: ~1 % of 500 steps at the 35 µs that separate them here.
 """
 
 from __future__ import annotations
