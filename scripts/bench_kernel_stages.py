@@ -91,6 +91,20 @@ def kernel_args(n: int, random_start: bool) -> tuple:
     return args, batch.states.copy()
 
 
+def median_call_us(fn, args: tuple, states0: np.ndarray, restore_each: bool, calls: int = 100) -> float:
+    """Median wall time of ``calls`` calls of ``fn(*args)`` [µs], the cars' state (``args[0]``) set to
+    ``states0`` before each call (``restore_each``) or once, before the first."""
+    args[0][:] = states0
+    ts = []
+    for _ in range(calls):
+        if restore_each:
+            args[0][:] = states0
+        t0 = time.perf_counter()
+        fn(*args)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)) * 1e6
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=11)
@@ -111,21 +125,9 @@ def main() -> None:
         times: dict[str, list[float]] = {name: [] for name in (*stages, *stepping_on)}
         for _ in range(a.repeats):
             for name, fn in stepping_on.items():
-                args[0][:] = states0
-                ts = []
-                for _ in range(100):
-                    t0 = time.perf_counter()
-                    fn(*args)
-                    ts.append(time.perf_counter() - t0)
-                times[name].append(float(np.median(ts)) * 1e6)
+                times[name].append(median_call_us(fn, args, states0, restore_each=False))
             for name, fn in stages.items():
-                ts = []
-                for _ in range(100):
-                    args[0][:] = states0
-                    t0 = time.perf_counter()
-                    fn(*args)
-                    ts.append(time.perf_counter() - t0)
-                times[name].append(float(np.median(ts)) * 1e6)
+                times[name].append(median_call_us(fn, args, states0, restore_each=True))
         for name in times:
             cells[name].append(f"{np.median(times[name]):.1f}")
     for name, (line, rand) in cells.items():
