@@ -14,7 +14,14 @@ Each figure is the median of ``--repeats`` rounds (this machine is shared and no
 within a round the two envs run back to back, in turns first, and the ratio is the
 median of the per-round ratios (their range is shown too).
 
+``--kernel serial`` (or ``parallel``) makes the batched envs run that step kernel every step
+instead of the one ``sim.choice.KernelChoice`` picks (``auto``, the default, what users get; batches
+under ``step.PARALLEL_MIN_CARS`` = 512 cars always run the serial kernel): the serial kernel's ratio
+is the one-core figure, and it does not move with the second core's speed, which on a shared host
+changes in spells of seconds.
+
     python scripts/bench_env.py [--quick] [--repeats 9] [--num-envs 1024] [--sizes 16,64,256,1024]
+                                [--kernel auto|serial|parallel]
 """
 
 from __future__ import annotations
@@ -49,6 +56,16 @@ def steps_per_s_vector(env, actions, n: int) -> float:
     return n * env.num_envs / (time.perf_counter() - t)
 
 
+def force_kernel(env, kernel: str) -> None:
+    """Make the vector env ``env`` run the ``kernel`` step kernel ("serial" or "parallel") every step
+    (the engine's ``KernelChoice`` then weighs that kernel against itself); "auto" leaves it be."""
+    if kernel == "auto":
+        return
+    choice = env.unwrapped.engine._kernel_choice
+    chosen = choice.kernels[0 if kernel == "serial" else 1]
+    choice.kernels = (chosen, chosen)
+
+
 def pair(first_ours, run_ours, run_base):
     """(ours, base) run back to back, ``first_ours`` deciding which goes first."""
     if first_ours:
@@ -58,7 +75,7 @@ def pair(first_ours, run_ours, run_base):
     return run_ours(), b
 
 
-def batch_sizes(sizes: list[int], repeats: int, n_steps: int) -> None:
+def batch_sizes(sizes: list[int], repeats: int, n_steps: int, kernel: str) -> None:
     """The batched ratios against CartPoleVectorEnv at each batch size (alternating rounds)."""
     print("ratio to CartPoleVectorEnv of the same size, median (range) of alternating rounds")
     print(f"{'envs':>6} {'from the line':>22} {'random starts':>22}")
@@ -66,6 +83,8 @@ def batch_sizes(sizes: list[int], repeats: int, n_steps: int) -> None:
         cv = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
         fv = gym.make_vec("FSLap-v0", num_envs=n, vectorization_mode="vector_entry_point")
         fr = gym.make_vec("FSLap-v0", num_envs=n, vectorization_mode="vector_entry_point", random_start=True)
+        force_kernel(fv, kernel)
+        force_kernel(fr, kernel)
         line_actions = np.full((n, 1), 0.3, dtype=np.float32)
         random_pedals = np.random.default_rng(0).uniform(-0.5, 1.0, (n, 1)).astype(np.float32)
         cart_actions = np.ones(n, dtype=np.int64)
@@ -86,10 +105,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--num-envs", type=int, default=1024)
     ap.add_argument("--sizes", default="", help="comma-separated batch sizes: the batched ratios at each")
+    ap.add_argument("--kernel", choices=("auto", "serial", "parallel"), default="auto",
+                    help="the batched envs' step kernel: KernelChoice's pick (auto) or always this one")
     args = ap.parse_args()
     if args.sizes:
         sizes = [int(x) for x in args.sizes.split(",")]
-        batch_sizes(sizes, 2 if args.quick else args.repeats, 30 if args.quick else 150)
+        batch_sizes(sizes, 2 if args.quick else args.repeats, 30 if args.quick else 150, args.kernel)
         return
     n_single = 5_000 if args.quick else 30_000
     n_vec = 50 if args.quick else 300
@@ -103,6 +124,8 @@ def main() -> None:
     assert isinstance(fv.unwrapped if hasattr(fv, "unwrapped") else fv, FSLapVectorEnv)
     fr = gym.make_vec("FSLap-v0", num_envs=args.num_envs, vectorization_mode="vector_entry_point",
                       random_start=True)
+    force_kernel(fv, args.kernel)
+    force_kernel(fr, args.kernel)
     random_pedals = np.random.default_rng(0).uniform(-0.5, 1.0, (args.num_envs, 1)).astype(np.float32)
     cart_actions = np.ones(args.num_envs, dtype=np.int64)
     lap_actions = np.full((args.num_envs, 1), 0.3, dtype=np.float32)
@@ -127,8 +150,9 @@ def main() -> None:
 
     print(f"{'':<38} {'FSLap steps/s':>14} {'CartPole':>14} {'ratio':>8} {'range':>12}")
     report("single env, unwrapped", single)
-    report(f"batched, {args.num_envs} envs (vector_entry_point)", vector)
-    report(f"batched, {args.num_envs} envs, random starts", vector_random)
+    kernel = "" if args.kernel == "auto" else f", {args.kernel} kernel"
+    report(f"batched, {args.num_envs} envs (vector_entry_point){kernel}", vector)
+    report(f"batched, {args.num_envs} envs, random starts{kernel}", vector_random)
 
     frame_env = FSLapEnv(render_mode="rgb_array")
     frame_env.reset(seed=0)

@@ -34,7 +34,7 @@ from numba import njit
 import fs_lap_env  # noqa: F401  (registers FSLap-v0)
 from fs_lap_env._openmp import load_threads
 from fs_lap_env.sim import layout as lay
-from fs_lap_env.sim.episode import end_step
+from fs_lap_env.sim.episode import end_step, episode_settings
 from fs_lap_env.sim.kernel import begin_step
 from fs_lap_env.sim.observe import observe_cars_lane
 from fs_lap_env.sim.step import lane_substeps, step_cars, step_cars_threaded
@@ -58,9 +58,10 @@ def substeps(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_
 def reward_parts(states, actions, cfg, piece_s, piece_kappa, piece_cap, car_p, lane_c, qss_s, qss_t, qss_v,
                  piece_grid, preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, outs, rewards, obs,
                  terminated, truncated, work, info_cols):
+    settings = episode_settings(cfg)
     for b in range(states.shape[0]):
-        end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
-                 info_cols)
+        end_step(b, states, cfg, settings, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated,
+                 truncated, info_cols)
     return 0
 
 

@@ -116,6 +116,27 @@ def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n, threads, block)
     assert np.any(serial.states[:, lay.ST_OVER_STEPS] > 0)
 
 
+def test_num_threads_is_numbas_thread_count(monkeypatch):
+    """``_openmp.num_threads`` (read by the parallel kernel's caller every step, for its block size)
+    is ``numba.get_num_threads()``, after ``numba.set_num_threads`` too; once the layer is loaded it
+    reads the count through Numba's own reader, and without that reader it asks
+    ``get_num_threads``."""
+    from fs_lap_env import _openmp
+
+    _openmp.load_threads()
+    assert _openmp._read_thread_count is not None  # (this Numba has the reader the fast path uses)
+    before = numba.get_num_threads()
+    try:
+        for count in range(1, numba.config.NUMBA_NUM_THREADS + 1):
+            numba.set_num_threads(count)
+            assert _openmp.num_threads() == numba.get_num_threads() == count
+            monkeypatch.setattr(_openmp, "_read_thread_count", None)
+            assert _openmp.num_threads() == count
+            monkeypatch.undo()
+    finally:
+        numba.set_num_threads(before)
+
+
 def test_the_parallel_kernel_gets_one_block_per_thread(monkeypatch):
     """``step_cars_threaded`` passes ``parallel_block_cars`` of the batch and the current thread count
     (parity holds for any block size, so only this shows which one the engine runs)."""

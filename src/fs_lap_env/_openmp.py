@@ -26,6 +26,9 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 SPIN_ROUNDS = "3000"
 _loaded = False
+# Numba's own reader of the calling thread's thread count (``numba.np.ufunc.parallel._get_num_threads``,
+# a ctypes function bound when the layer loads), or None: ``num_threads``.
+_read_thread_count = None
 
 
 def load_threads() -> None:
@@ -46,9 +49,32 @@ def load_threads() -> None:
 
 
 def _load_layer() -> None:
+    global _read_thread_count
     import numba
 
     try:
-        numba.get_num_threads()  # loads the threading layer (and libgomp, which reads its settings)
+        count = numba.get_num_threads()  # loads the threading layer (and libgomp, which reads its settings)
     except Exception:  # noqa: BLE001  (no usable threading layer: the parallel call itself says why)
+        return
+    reader = getattr(numba.np.ufunc.parallel, "_get_num_threads", None)
+    try:
+        if callable(reader) and reader() == count:
+            _read_thread_count = reader
+    except Exception:  # noqa: BLE001  (a Numba without it: num_threads asks get_num_threads)
         pass
+
+
+def num_threads() -> int:
+    """``numba.get_num_threads()`` (this thread's count, ``numba.set_num_threads`` included), read
+    without its two locks once ``load_threads`` has loaded the layer: ~0.2 µs a call instead of
+    ~1.7 µs, measured in one process on this 2-core host, where it is ~2 % of a parallel 1 024-car
+    step. It reads the same thread-local count through Numba's own reader of it (a private name,
+    checked against ``get_num_threads`` when the layer loads; without it, ``get_num_threads``)."""
+    read = _read_thread_count
+    if read is not None:
+        count = read()
+        if count > 0:
+            return count
+    import numba
+
+    return numba.get_num_threads()

@@ -35,6 +35,9 @@ from fs_lap_env.sim.engine import (
 from fs_lap_env.sim.layout import SLIDE_LOSS
 
 _NO_MASK = np.zeros(0, dtype=np.bool_)  # (restarted_outputs: no lap summaries in this step)
+# (step unpacks the info rows in this order)
+assert (lay.INFO_POS, lay.INFO_V, lay.INFO_T, lay.INFO_R0, lay.N_INFO) == \
+    (0, 1, 2, 3, 3 + len(lay.REWARD_PARTS))
 
 
 class FSLapVectorEnv(VectorEnv):
@@ -95,6 +98,7 @@ class FSLapVectorEnv(VectorEnv):
         self.render_mode = None
         self._prev_done: np.ndarray | None = None  # cars to reset at the next step (None: none)
         self._was_reset = False
+        self._cols_width = lay.car_row_width(num_envs)
 
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict | None = None):
         super().reset(seed=seed if isinstance(seed, (int, type(None))) else None)
@@ -115,7 +119,7 @@ class FSLapVectorEnv(VectorEnv):
         b = self._batch
         n = self.num_envs
         # written by the kernel (layout.INFO_*; rows padded, layout.car_row_width)
-        cols = np.empty((lay.N_INFO, lay.car_row_width(n)))
+        cols = np.empty((lay.N_INFO, self._cols_width))
         terminated, truncated = b.step(actions, fresh=True, info_cols=cols)
         obs, rewards = b.obs, b.rewards
         info: dict[str, Any] = {}
@@ -123,10 +127,9 @@ class FSLapVectorEnv(VectorEnv):
             ended = terminated | truncated
             info["lap"] = lap_summaries(self.engine, b.states, b.outs, ended)
             info["_lap"] = ended
-        info["s_m"], info["v_m_s"] = cols[lay.INFO_POS, :n], cols[lay.INFO_V, :n]
-        info["lap_time_s"] = cols[lay.INFO_T, :n]
-        parts = {name: cols[lay.INFO_R0 + k, :n] for k, name in enumerate(lay.REWARD_PARTS)}
-        info["rewards"] = parts
+        # the rows in layout.INFO_* order: position, speed, clock, then the reward parts
+        info["s_m"], info["v_m_s"], info["lap_time_s"], *parts = cols[:, :n]
+        info["rewards"] = dict(zip(lay.REWARD_PARTS, parts))
         prev_done = self._prev_done
         if prev_done is not None:
             idx = np.flatnonzero(prev_done)

@@ -348,7 +348,7 @@ class LapEngine:
         # the one car's constants for the step's vectorised accelerations; empty when each car
         # has its own variant (``step.step_range``)
         self.lane_c = np.empty(0) if self.randomised else lane_constants(self.p)
-        self._work_buf: tuple[np.ndarray, np.ndarray] | None = None
+        self._work_buf: tuple[np.ndarray, np.ndarray, int] | None = None  # (work, cols, cars)
         self._start_args: tuple | None = None  # a one-track task's start tables (start_states)
         self._qss_total_row: np.ndarray | None = None  # (qss_total_row)
         # serial or parallel kernel for big batches, whichever runs faster (bit-identical results)
@@ -730,10 +730,12 @@ class LapEngine:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns,
         ``layout.car_row_width(n)`` wide."""
         bufs = self._work_buf
-        width = lay.car_row_width(n)
-        if bufs is None or bufs[0].shape != (lay.N_WORK, width):  # (an engine pickled before a row was added)
-            bufs = self._work_buf = (np.empty((lay.N_WORK, width)), np.empty((lay.N_INFO, width)))
-        return bufs
+        if bufs is not None and bufs[2] == n and bufs[0].shape[0] == lay.N_WORK:
+            return bufs[0], bufs[1]
+        width = lay.car_row_width(n)  # (and an engine pickled before a row was added gets new rows)
+        work, cols = np.empty((lay.N_WORK, width)), np.empty((lay.N_INFO, width))
+        self._work_buf = (work, cols, n)
+        return work, cols
 
     def reference_pedals(self, states: np.ndarray, margin: float = 1e-4,
                          envelope_v: np.ndarray | None = None, throttle_cap: float = 1.0) -> np.ndarray:

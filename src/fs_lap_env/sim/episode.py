@@ -94,9 +94,22 @@ def qss_time_at_finish(b, states, cfg, qss_s, qss_t):
 
 
 @njit(cache=True, inline="always")
-def progress_s(b, states, cfg, qss_s, qss_t, piece_grid, outs):
-    """The progress reward part of car ``b``'s step [s] (updates its QSS-time state)."""
-    if cfg[CF_PROGRESS_QSS] > 0.5:
+def episode_settings(cfg):
+    """The task settings ``end_step`` reads, as values to read once before a loop over cars:
+    (progress in QSS time, stall fraction, overspeed weight [s per m/s], crash penalty [s]).
+
+    Read from ``cfg`` inside the loop, each was loaded again for every car (the compiler cannot
+    tell that the stores to the cars' rows leave ``cfg`` alone): ~1.5 µs of a 1 024-car step's reward
+    parts from the line, ~3 µs with random starts (scripts/bench_kernel_stages.py, three pairs of
+    processes on a 2-core host: 22.3-22.7 against 20.9-21.7 µs, 31.1-35.0 against 28.2-30.1 µs)."""
+    return cfg[CF_PROGRESS_QSS] > 0.5, cfg[CF_STALL], cfg[CF_W_OVER], cfg[CF_CRASH]
+
+
+@njit(cache=True, inline="always")
+def progress_s(b, states, cfg, qss_progress, qss_s, qss_t, piece_grid, outs):
+    """The progress reward part of car ``b``'s step [s] (updates its QSS-time state):
+    ``qss_progress`` (``episode_settings``) selects the QSS time, else distance × rate."""
+    if qss_progress:
         qt = qss_time_here(b, states, cfg, qss_s, qss_t, piece_grid)
         dq = qt - states[b, ST_QT]
         states[b, ST_QT] = qt
@@ -105,17 +118,19 @@ def progress_s(b, states, cfg, qss_s, qss_t, piece_grid, outs):
 
 
 @njit(cache=True, inline="always")
-def end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
+def end_step(b, states, cfg, settings, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
              info_cols):
     """After car ``b``'s sub-steps: clock, reward parts and reward, stall, episode stats and flags;
-    position, speed, clock and reward parts into column ``b`` of ``info_cols``."""
+    position, speed, clock and reward parts into column ``b`` of ``info_cols``. ``settings`` is
+    ``episode_settings(cfg)``, read once for the whole loop over cars."""
+    qss_progress, stall, w_over, crash_s = settings
     states[b, ST_T] += outs[b, OUT_DT]
-    outs[b, OUT_R_PROGRESS] = progress_s(b, states, cfg, qss_s, qss_t, piece_grid, outs)
+    outs[b, OUT_R_PROGRESS] = progress_s(b, states, cfg, qss_progress, qss_s, qss_t, piece_grid, outs)
     outs[b, OUT_STALLED] = 0.0
-    if cfg[CF_STALL] > 0.0 and outs[b, OUT_CRASHED] < 0.5 and outs[b, OUT_FINISHED] < 0.5:
+    if stall > 0.0 and outs[b, OUT_CRASHED] < 0.5 and outs[b, OUT_FINISHED] < 0.5:
         off = 0 if lap_index(states, b, cfg) == 0 else qss_s.shape[0]
         v_ref = grid_value_off(states[b, ST_POS], int(states[b, ST_PIECE]), qss_v, piece_grid, off)
-        if states[b, ST_V] < cfg[CF_STALL] * v_ref:
+        if states[b, ST_V] < stall * v_ref:
             outs[b, OUT_STALLED] = 1.0
             outs[b, OUT_CRASHED] = 1.0
     excess = outs[b, OUT_EXCESS]
@@ -124,12 +139,12 @@ def end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, ter
         if excess > states[b, ST_MAX_EXCESS]:
             states[b, ST_MAX_EXCESS] = excess
     outs[b, OUT_R_TIME] = -outs[b, OUT_DT]
-    outs[b, OUT_R_OVERSPEED] = 0.0 - cfg[CF_W_OVER] * excess  # (0.0 −: no −0.0 in the info)
+    outs[b, OUT_R_OVERSPEED] = 0.0 - w_over * excess  # (0.0 −: no −0.0 in the info)
     if outs[b, OUT_CRASHED] > 0.5:
         # the QSS time still to go is lost too (see the module docstring)
         left = qss_time_at_finish(b, states, cfg, qss_s, qss_t) \
             - qss_time_here(b, states, cfg, qss_s, qss_t, piece_grid)
-        outs[b, OUT_R_CRASH] = 0.0 - cfg[CF_CRASH] - max(left, 0.0)
+        outs[b, OUT_R_CRASH] = 0.0 - crash_s - max(left, 0.0)
     else:
         outs[b, OUT_R_CRASH] = 0.0
     rewards[b] = outs[b, OUT_R_PROGRESS] + outs[b, OUT_R_TIME] + outs[b, OUT_R_OVERSPEED] \

@@ -269,5 +269,11 @@ def next_piece(j, offset, p0, p1, closed, length):
 @njit(cache=True, inline="always")
 def clip_pedal(cfg, action):
     """pedal = clip(gain × action, −1, 1)."""
-    pedal = cfg[CF_GAIN] * action
+    return clip_pedal_by(cfg[CF_GAIN], action)
+
+
+@njit(cache=True, inline="always")
+def clip_pedal_by(gain, action):
+    """``clip_pedal`` with the gain ``cfg[CF_GAIN]`` read once, before a loop over cars."""
+    pedal = gain * action
     return 1.0 if pedal > 1.0 else (-1.0 if pedal < -1.0 else pedal)

@@ -217,8 +217,8 @@ def _tabled_preview_need(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piec
     pos = states[b, ST_POS]
     q = table_segment(pos, i, piece_s, pv_piece, pv_bucket, pv_seg)
     if q < 0:
-        return _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
-                             preview_m, obs)
+        return preview_walk_call(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
+                                 preview_m, obs)
     for k in range(preview_m.shape[0]):
         obs[b, N_BASE_OBS + k] = pv_seg_obs[q, k]
     # the walk's braking need over the pieces that can hold its maximum, by its own operations
@@ -275,10 +275,31 @@ def observe_cars_lane(b0, b1, states, cfg, piece_s, piece_kappa, piece_cap, prev
         obs[b, 2] = margin_row[b]
         obs[b, 3] = min(need, NEED_CLIP)
         obs[b, 4] = gear_row[b]
-        _observe_options(states, b, cfg, preview_m, qss_s, qss_v, obs)
-        if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
-            _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa,
-                                piece_cap, preview_m, p, obs)
+    # The opt-in values in passes of their own, run only when asked for. Tested inside the loop
+    # above (``cfg`` loaded again after each car's stores, their code in the loop's body), they cost
+    # a 1 024-car observation with every option off ~4 µs from the line and ~5 µs with random starts
+    # (scripts/bench_kernel_stages.py, three pairs of processes on this 2-core host: 30.0-30.7
+    # against 26.0-27.6 µs, and 39.0-42.8 against 34.1-37.3 µs). They read nothing that loop writes.
+    if cfg[CF_LAPFRAC] > 0.5 or cfg[CF_PRIV] > 0.5 or cfg[CF_VEHICLE_OBS] > 0.5:
+        for j in range(b1 - b0):
+            b = np.uint64(b0 + j)
+            _observe_options(states, b, cfg, preview_m, qss_s, qss_v, obs)
+    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+        for j in range(b1 - b0):
+            b = np.uint64(b0 + j)
+            _observe_lookaheads(states, b, cfg, v_row[b], int(states[b, ST_PIECE]), inv_row[b], brake_a0,
+                                brake_k, piece_s, piece_kappa, piece_cap, preview_m, p, obs)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def preview_walk_call(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m, obs):
+    """``_preview_walk`` as a function of its own, called where the preview table cannot decide (near a
+    breakpoint: rarely). Inlined, its loops made the observation's loop over cars bigger and slower:
+    with it inlined (and the options already in passes of their own) the 1 024-car lane observation
+    measured 26.0-27.6 µs from the line, with this call 20.2-22.0 µs, the code before both 28.7-30.7
+    µs (scripts/bench_kernel_stages.py, two series of alternating processes on a 2-core host)."""
+    return _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m,
+                         obs)
 
 
 @njit(cache=True, inline="always")

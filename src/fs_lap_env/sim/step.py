@@ -8,21 +8,23 @@ Each car drives its own track of the packed layout (``layout``'s note; ``sim.pac
 
 Numba's on-disk cache of a compiled function is keyed on its own file only, not on the files of the
 functions it inlines: these kernels inline ``kernel``, ``episode``, ``observe`` and ``layout``, and
-the functions they call compiled on their own (``lane_substeps`` here, ``observe.observe_cars_lane``)
-inline ``models.vehicle`` and ``layout`` too. After changing any of those, delete the
-``__pycache__/*.nbi|*.nbc`` files of this package (touching this file alone leaves
+the functions they call compiled on their own (``lane_substeps`` here, ``observe.observe_cars_lane``,
+``observe.preview_walk_call``) inline ``models.vehicle`` and ``layout`` too. After changing any of
+those, delete the ``__pycache__/*.nbi|*.nbc`` files of this package (touching this file alone leaves
 ``observe_cars_lane``'s stale copy in place).
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from fs_lap_env._openmp import load_threads
+from fs_lap_env._openmp import load_threads, num_threads
 from fs_lap_env.models.vehicle import N_LANE, pedal_accel_lane
-from fs_lap_env.sim.episode import count_ended, end_step
+from fs_lap_env.sim.episode import count_ended, end_step, episode_settings
 from fs_lap_env.sim.kernel import (
     accel,
     add_traction_energy,
@@ -34,6 +36,7 @@ from fs_lap_env.sim.kernel import (
 )
 from fs_lap_env.sim.layout import (
     CF_DT,
+    CF_GAIN,
     CF_NSUB,
     OUT_DS,
     OUT_DT,
@@ -58,6 +61,7 @@ from fs_lap_env.sim.layout import (
     W_V1,
     W_WORK_J,
     clip_pedal,
+    clip_pedal_by,
 )
 from fs_lap_env.sim.observe import observe_car_tabled, observe_cars_lane
 
@@ -117,9 +121,10 @@ def step_range_per_car(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece
             if moving(outs, b):
                 general_substep(states, b, h, work[W_A0, b], work[W_A, b], cfg, piece_s, piece_cap, car_p[b],
                                 outs)
+    settings = episode_settings(cfg)
     for b in range(b0, b1):
-        end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
-                 info_cols)
+        end_step(b, states, cfg, settings, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated,
+                 truncated, info_cols)
     for b in range(b0, b1):
         observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[b], qss_s, qss_v,
                            pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
@@ -138,9 +143,10 @@ def lane_step_range(b0, b1, states, actions, cfg, piece_s, piece_kappa, piece_ca
         begin_step(outs, b)
     lane_substeps(b0, b1, int(cfg[CF_NSUB]), states, actions, cfg, h, piece_s, piece_kappa, piece_cap,
                   car_p[0], lane_c, outs, work)
+    settings = episode_settings(cfg)
     for b in range(b0, b1):
-        end_step(b, states, cfg, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated, truncated,
-                 info_cols)
+        end_step(b, states, cfg, settings, qss_s, qss_t, qss_v, piece_grid, outs, rewards, terminated,
+                 truncated, info_cols)
     observe_cars_lane(b0, b1, states, cfg, piece_s, piece_kappa, piece_cap, preview_m, car_p[0], lane_c,
                       qss_s, qss_v, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs, work)
 
@@ -182,9 +188,10 @@ def lane_substeps(b0, b1, nsub, states, actions, cfg, h, piece_s, piece_kappa, p
     compiled copy, and a call per block of cars costs nothing.)
     """
     c = to_fixed_tuple(lane_c, N_LANE)
+    gain = cfg[CF_GAIN]  # (read once: the loop's stores would make it load cfg again per car)
     for j in range(b1 - b0):
         b = np.uint64(b0 + j)
-        work[W_PEDAL, b] = clip_pedal(cfg, actions[b])
+        work[W_PEDAL, b] = clip_pedal_by(gain, actions[b])
         gather_car(states, b, piece_s, piece_kappa, piece_cap, work)
     pedal_row, v_row, kappa_row = work[W_PEDAL], work[W_V], work[W_KAPPA]
     a0_row, a_row = work[W_A0], work[W_A]
@@ -314,6 +321,7 @@ PARALLEL_MIN_CARS = 512
 PARALLEL_BLOCK = 128
 
 
+@functools.lru_cache(maxsize=256)
 def parallel_block_cars(n: int, threads: int) -> int:
     """Cars per block of the parallel kernel for ``n`` cars on ``threads`` threads: one block per
     thread, n / threads rounded up to a multiple of 16 cars (a block then starts 128 B into each
@@ -323,7 +331,7 @@ def parallel_block_cars(n: int, threads: int) -> int:
     only add each block's set-up: on 2 cores, 1 024 cars from the line, the vector env step measured
     75.8 µs in two blocks of 512 cars against 81.1 µs in eight of 128 (medians of 11 alternating
     rounds, same process; CartPoleVectorEnv 132.0 µs). The cars are independent, so any partition
-    gives the same numbers (tested)."""
+    gives the same numbers (tested). (Cached: the arithmetic in Python cost ~0.4 µs a step.)"""
     threads = max(threads, 1)
     per_thread = (n + threads - 1) // threads
     per_thread = (per_thread + 15) // 16 * 16
@@ -356,6 +364,7 @@ def step_cars_threaded(*args) -> int:
     ``numba.get_num_threads()`` (``parallel_block_cars``): the parallel kernel that
     ``sim.choice.KernelChoice`` weighs against ``step_cars``. Loads the threading layer the package's
     way first (``_openmp.load_threads``, a no-op after the first call): an engine unpickled in a new
-    process has no ``KernelChoice`` hook left to do it. (``get_num_threads`` costs ~1 µs a call.)"""
+    process has no ``KernelChoice`` hook left to do it. The thread count is ``_openmp.num_threads``'s
+    (``get_num_threads`` without its locks: ~1.5 µs less a step here)."""
     load_threads()
-    return step_cars_parallel(*args, parallel_block_cars(args[0].shape[0], get_num_threads()))
+    return step_cars_parallel(*args, parallel_block_cars(args[0].shape[0], num_threads()))
