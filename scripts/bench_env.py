@@ -77,7 +77,8 @@ def pair(first_ours, run_ours, run_base):
 
 def batch_sizes(sizes: list[int], repeats: int, n_steps: int, kernel: str) -> None:
     """The batched ratios against CartPoleVectorEnv at each batch size (alternating rounds)."""
-    print("ratio to CartPoleVectorEnv of the same size, median (range) of alternating rounds")
+    forced = "" if kernel == "auto" else f"; the {kernel} kernel from 512 envs on (fewer: serial)"
+    print(f"ratio to CartPoleVectorEnv of the same size, median (range) of alternating rounds{forced}")
     print(f"{'envs':>6} {'from the line':>22} {'random starts':>22}")
     for n in sizes:
         cv = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")

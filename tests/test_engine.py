@@ -116,12 +116,39 @@ def test_parallel_kernel_equals_serial_bit_for_bit(overspeed, n, threads, block)
     assert np.any(serial.states[:, lay.ST_OVER_STEPS] > 0)
 
 
+def test_the_batched_step_reproduces_its_recorded_digests():
+    """The vector env's lane step (24 and 20 cars) and parallel kernel (520 cars) give, bit for bit,
+    the observations, rewards, flags and every ``info`` array that the code before the batched step's
+    reorderings gave (2274d53: options and lookaheads inside the observation's loop, the preview walk
+    inlined, settings read per car), recorded as digests by ``scripts/make_lane_golden.py``: every
+    observation option, both overspeed modes, distance progress, stall, laps, episode ends."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    spec = importlib.util.spec_from_file_location("lane_golden", root / "scripts" / "make_lane_golden.py")
+    recipe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(recipe)
+    golden = json.loads((root / "tests" / "data" / "lane_step_golden.json").read_text())
+    assert sorted(golden) == sorted(recipe.CASES)
+    for name, case in recipe.CASES.items():
+        got = recipe.record(*case)
+        assert sorted(got) == sorted(golden[name]), name
+        changed = [key for key in got if got[key] != golden[name][key]]
+        assert not changed, f"{name}: {changed}"
+    # the cases cover episode ends (lap summaries) in every case
+    assert all("info.lap.lap_time_s" in golden[name] for name in golden)
+
+
 def test_num_threads_is_numbas_thread_count(monkeypatch):
     """``_openmp.num_threads`` (read by the parallel kernel's caller every step, for its block size)
     is ``numba.get_num_threads()``, after ``numba.set_num_threads`` too; once the layer is loaded it
     reads the count through Numba's own reader, and without that reader it asks
     ``get_num_threads``."""
     from fs_lap_env import _openmp
+
+    import threading
 
     _openmp.load_threads()
     assert _openmp._read_thread_count is not None  # (this Numba has the reader the fast path uses)
@@ -130,9 +157,26 @@ def test_num_threads_is_numbas_thread_count(monkeypatch):
         for count in range(1, numba.config.NUMBA_NUM_THREADS + 1):
             numba.set_num_threads(count)
             assert _openmp.num_threads() == numba.get_num_threads() == count
-            monkeypatch.setattr(_openmp, "_read_thread_count", None)
-            assert _openmp.num_threads() == count
-            monkeypatch.undo()
+        # the count is each thread's own (set_num_threads in this thread is not another's)
+        numba.set_num_threads(1)
+        seen = {}
+
+        def other_thread():
+            seen["fresh"] = (_openmp.num_threads(), numba.get_num_threads())
+            numba.set_num_threads(1)
+            seen["set"] = _openmp.num_threads()
+
+        worker = threading.Thread(target=other_thread)
+        worker.start()
+        worker.join()
+        assert seen["fresh"][0] == seen["fresh"][1] == numba.config.NUMBA_NUM_THREADS
+        assert seen["set"] == 1 and _openmp.num_threads() == 1
+        # without the reader, or when it reads nothing usable, get_num_threads answers
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        monkeypatch.setattr(_openmp, "_read_thread_count", None)
+        assert _openmp.num_threads() == numba.config.NUMBA_NUM_THREADS
+        monkeypatch.setattr(_openmp, "_read_thread_count", lambda: 0)
+        assert _openmp.num_threads() == numba.config.NUMBA_NUM_THREADS
     finally:
         numba.set_num_threads(before)
 

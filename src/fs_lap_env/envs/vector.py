@@ -36,8 +36,8 @@ from fs_lap_env.sim.layout import SLIDE_LOSS
 
 _NO_MASK = np.zeros(0, dtype=np.bool_)  # (restarted_outputs: no lap summaries in this step)
 # (step unpacks the info rows in this order)
-assert (lay.INFO_POS, lay.INFO_V, lay.INFO_T, lay.INFO_R0, lay.N_INFO) == \
-    (0, 1, 2, 3, 3 + len(lay.REWARD_PARTS))
+if (lay.INFO_POS, lay.INFO_V, lay.INFO_T, lay.INFO_R0, lay.N_INFO) != (0, 1, 2, 3, 3 + len(lay.REWARD_PARTS)):
+    raise RuntimeError("layout.INFO_* rows changed: FSLapVectorEnv.step unpacks them in their old order")
 
 
 class FSLapVectorEnv(VectorEnv):
@@ -53,6 +53,7 @@ class FSLapVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    _cols_width = 0  # the info rows' width, layout.car_row_width(num_envs) (0: an env pickled without it)
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
             track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
@@ -119,7 +120,7 @@ class FSLapVectorEnv(VectorEnv):
         b = self._batch
         n = self.num_envs
         # written by the kernel (layout.INFO_*; rows padded, layout.car_row_width)
-        cols = np.empty((lay.N_INFO, self._cols_width))
+        cols = np.empty((lay.N_INFO, self._cols_width or lay.car_row_width(n)))
         terminated, truncated = b.step(actions, fresh=True, info_cols=cols)
         obs, rewards = b.obs, b.rewards
         info: dict[str, Any] = {}

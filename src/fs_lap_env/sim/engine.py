@@ -730,9 +730,10 @@ class LapEngine:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns,
         ``layout.car_row_width(n)`` wide."""
         bufs = self._work_buf
-        if bufs is not None and bufs[2] == n and bufs[0].shape[0] == lay.N_WORK:
+        # (an engine pickled by older code holds (work, cols), or rows from before a row was added)
+        if bufs is not None and len(bufs) == 3 and bufs[2] == n and bufs[0].shape[0] == lay.N_WORK:
             return bufs[0], bufs[1]
-        width = lay.car_row_width(n)  # (and an engine pickled before a row was added gets new rows)
+        width = lay.car_row_width(n)
         work, cols = np.empty((lay.N_WORK, width)), np.empty((lay.N_INFO, width))
         self._work_buf = (work, cols, n)
         return work, cols

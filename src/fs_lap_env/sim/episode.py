@@ -101,7 +101,8 @@ def episode_settings(cfg):
     Read from ``cfg`` inside the loop, each was loaded again for every car (the compiler cannot
     tell that the stores to the cars' rows leave ``cfg`` alone): ~1.5 µs of a 1 024-car step's reward
     parts from the line, ~3 µs with random starts (scripts/bench_kernel_stages.py, three pairs of
-    processes on a 2-core host: 22.3-22.7 against 20.9-21.7 µs, 31.1-35.0 against 28.2-30.1 µs)."""
+    processes on a 2-core AMD EPYC Zen 3 host: 22.3-22.7 against 20.9-21.7 µs, 31.1-35.0 against
+    28.2-30.1 µs)."""
     return cfg[CF_PROGRESS_QSS] > 0.5, cfg[CF_STALL], cfg[CF_W_OVER], cfg[CF_CRASH]
 
 

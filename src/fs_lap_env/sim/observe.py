@@ -278,8 +278,9 @@ def observe_cars_lane(b0, b1, states, cfg, piece_s, piece_kappa, piece_cap, prev
     # The opt-in values in passes of their own, run only when asked for. Tested inside the loop
     # above (``cfg`` loaded again after each car's stores, their code in the loop's body), they cost
     # a 1 024-car observation with every option off ~4 µs from the line and ~5 µs with random starts
-    # (scripts/bench_kernel_stages.py, three pairs of processes on this 2-core host: 30.0-30.7
-    # against 26.0-27.6 µs, and 39.0-42.8 against 34.1-37.3 µs). They read nothing that loop writes.
+    # (scripts/bench_kernel_stages.py, three pairs of processes on a 2-core AMD EPYC Zen 3 host:
+    # 30.0-30.7 against 26.0-27.6 µs, and 39.0-42.8 against 34.1-37.3 µs; a later series, with the
+    # walk below out of line too: ``preview_walk_call``). They read nothing that loop writes.
     if cfg[CF_LAPFRAC] > 0.5 or cfg[CF_PRIV] > 0.5 or cfg[CF_VEHICLE_OBS] > 0.5:
         for j in range(b1 - b0):
             b = np.uint64(b0 + j)
@@ -296,8 +297,9 @@ def preview_walk_call(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s
     """``_preview_walk`` as a function of its own, called where the preview table cannot decide (near a
     breakpoint: rarely). Inlined, its loops made the observation's loop over cars bigger and slower:
     with it inlined (and the options already in passes of their own) the 1 024-car lane observation
-    measured 26.0-27.6 µs from the line, with this call 20.2-22.0 µs, the code before both 28.7-30.7
-    µs (scripts/bench_kernel_stages.py, two series of alternating processes on a 2-core host)."""
+    measured 26.0-27.6 µs from the line (3 processes), with this call 20.2-22.0 µs (6 processes),
+    the code before both 30.0-30.7 and 28.7-29.3 µs in the processes alternating with them
+    (scripts/bench_kernel_stages.py, two series on a 2-core AMD EPYC Zen 3 host)."""
     return _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m,
                          obs)
 

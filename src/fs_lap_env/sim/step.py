@@ -331,7 +331,8 @@ def parallel_block_cars(n: int, threads: int) -> int:
     only add each block's set-up: on 2 cores, 1 024 cars from the line, the vector env step measured
     75.8 µs in two blocks of 512 cars against 81.1 µs in eight of 128 (medians of 11 alternating
     rounds, same process; CartPoleVectorEnv 132.0 µs). The cars are independent, so any partition
-    gives the same numbers (tested). (Cached: the arithmetic in Python cost ~0.4 µs a step.)"""
+    gives the same numbers (tested). (Cached: uncached, the call measured 0.44 µs with ``timeit`` on
+    a 2-core Zen 3 host, ~0.6 % of a parallel 1 024-car step there; callers pass ints.)"""
     threads = max(threads, 1)
     per_thread = (n + threads - 1) // threads
     per_thread = (per_thread + 15) // 16 * 16
