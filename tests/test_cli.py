@@ -409,6 +409,28 @@ def test_brake_threshold_out_of_range(capsys, value):
     assert_one_line_error(status, err, "--brake-threshold")
 
 
+@pytest.mark.parametrize("command", [["qss"], ["energy"]])
+@pytest.mark.parametrize("value", ["1e-9", "1000", "nan", "0"])
+def test_resolution_out_of_range(capsys, command, value):
+    """Issue 7 §1.7: ``--resolution 1e-9`` (once a MemoryError) and ``--resolution 1000`` (once a 105 s
+    lap for a 68 s one) are refused before any solve, with the allowed range."""
+    status, _, err = run_cli(capsys, [*command, "--resolution", value])
+    assert_one_line_error(status, err, "--resolution")
+
+
+def test_resolution_bounds_are_the_solvers():
+    """The CLI's ``--resolution`` range is the QSS solver's own (``qss_grid``)."""
+    from fs_lap_env.solvers.qss_grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M
+
+    parser = cli.build_parser()
+    for command in (["qss"], ["energy", "--budget-kj", "500"]):
+        for ok in (MIN_RESOLUTION_M, MAX_RESOLUTION_M):
+            assert parser.parse_args([*command, "--resolution", repr(ok)]).resolution == ok
+        for bad in (MIN_RESOLUTION_M * 0.999, MAX_RESOLUTION_M * 1.001):
+            with pytest.raises(SystemExit):
+                parser.parse_args([*command, "--resolution", repr(bad)])
+
+
 def test_ship_from_a_run_that_is_not_there(tmp_path, capsys):
     status, _, err = run_cli(capsys, ["ship", "--run-dir", str(tmp_path / "nope"), "--config", str(CONFIG),
                                       "--to", str(tmp_path / "dest")])

@@ -22,8 +22,8 @@ from fs_lap_env.cli.common import (
     PLOT_SUFFIXES,
     CommandRegistry,
     Parser,
+    bounded_float,
     output_file,
-    positive_float,
     write_output,
 )
 from fs_lap_env.errors import InputError
@@ -120,8 +120,9 @@ def _add_core_commands(commands: CommandRegistry) -> None:
     q.add_argument("--vehicle", default="ojaswat2020", help="vehicle preset name or a YAML file")
     q.add_argument("--start", choices=["standing", "flying"], default=None,
                    help="standing (v=0) or flying (periodic) lap; default: the track's")
-    q.add_argument("--resolution", type=positive_float, default=0.05, metavar="M",
-                   help="grid spacing in metres (default 0.05)")
+    # (the solver's MIN_RESOLUTION_M … MAX_RESOLUTION_M, without importing it for --help; tested)
+    q.add_argument("--resolution", type=bounded_float(1e-3, 5.0, unit="m"), default=0.05, metavar="M",
+                   help="grid spacing in metres, 0.001 … 5 (default 0.05)")
     q.add_argument("--plot", type=output_file(*PLOT_SUFFIXES), metavar="FILE.png",
                    help="write speed against distance to a figure (" + ", ".join(PLOT_SUFFIXES) + ")")
     q.add_argument("--json", action="store_true", help="print machine-readable results")
