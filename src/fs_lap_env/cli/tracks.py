@@ -11,16 +11,18 @@ from fs_lap_env.cli.common import CommandRegistry, output_file, write_output
 
 def add_parser(commands: CommandRegistry) -> None:
     """Register ``generate`` under ``fs-lap tracks`` (``fs-lap tracks`` alone keeps listing tracks)."""
-    from fs_lap_env.models.track_gen import EXPORT_SUFFIXES
+    from fs_lap_env.models.track_gen import EXPORT_SUFFIXES, KINDS
 
     g = commands.subcommands("tracks").add_parser(
         "generate", handler=cmd_generate,
-        help="generate a seeded FS-rule autocross/endurance layout (or an open one, not FS)")
+        help="generate a seeded FS-rule autocross/endurance layout (or an open or circuit one, not FS)")
     g.add_argument("--seed", type=_seed, required=True, metavar="N", help="non-negative integer seed")
-    g.add_argument("--kind", choices=["autocross", "endurance", "open"], default="autocross",
-                   help="FS autocross or endurance rules, or open (not FS: straights up to 450 m)")
+    g.add_argument("--kind", choices=list(KINDS), default="autocross",
+                   help="FS autocross or endurance rules, or open (not FS: straights up to 450 m), or "
+                        "circuit (not FS: 2-7 km road circuits, clothoid corners, a centre-line track)")
     g.add_argument("--out", required=True, type=output_file(*EXPORT_SUFFIXES), metavar="FILE",
-                   help="track file to write: .yaml/.yml/.toml (segments) or .csv (centre line)")
+                   help="track file to write: .yaml/.yml/.toml (segments; a circuit's 5 m pieces) or .csv "
+                        "(centre line; a circuit's own points)")
     g.add_argument("--plot", type=output_file(".png"), metavar="PNG",
                    help="write a top-down view of the layout")
     g.add_argument("--json", action="store_true", help="print a machine-readable summary")

@@ -191,8 +191,9 @@ class FSLapEnv(gym.Env):
     |---|---|---|
     | track | "fb2020_endurance" | a shipped name, file or Track; a list (a pool); or "generated" |
     | track_seeds | (0, 100000) | generated-track seeds [low, high) (training 0…99 999) |
-    | track_kind | "autocross" | "autocross", "endurance", "open" (not FS: long straights), "mixed" |
-    |  |  | (even seeds autocross), "mixed_open" (seed % 3: autocross, endurance, open) |
+    | track_kind | "autocross" | "autocross", "endurance", "open" (not FS: long straights), "circuit" |
+    |  |  | (not FS: 2–7 km road circuits), "mixed" (even seeds autocross), "mixed_open" (seed % 3: |
+    |  |  | autocross, endurance, open), "mixed_all" (seed % 4: those three, then circuit) |
     | vehicle | "ojaswat2020" | preset name, YAML path or VehicleParams |
     | dt_s | 0.05 | control time step, 0.001 … 0.2 s, with dt_s / substeps ≤ 0.1 s |
     | substeps | 2 | integration sub-steps per control step, an integer 1 … 100 |

@@ -1,5 +1,7 @@
 """Procedural Formula Student autocross / endurance layouts from a seed (and, beyond the FS rules, an
-"open" kind with long straights for training drivers for faster tracks: see ``RULES``).
+"open" kind with long straights for training drivers for faster tracks: see ``RULES``; and a
+"circuit" kind of 2–7 km road circuits with continuously varying curvature, built as a centre line:
+see :mod:`fs_lap_env.models.track_circuit`).
 
 ``generate_track(seed, kind)`` returns a closed :class:`~fs_lap_env.models.track.Track` built from
 straights and arcs whose element sizes follow the Formula SAE course specifications
@@ -30,13 +32,18 @@ from typing import Literal
 import numpy as np
 
 from fs_lap_env.errors import InputError
-from fs_lap_env.models.track import Track, track_from_segments
+from fs_lap_env.models.track import MAX_RADIUS_M, Track, track_from_segments
+from fs_lap_env.models.track_circuit import CIRCUIT_RULES, CircuitRules, draw_circuit
 
-Kind = Literal["autocross", "endurance", "open"]
-#: The layout kinds: the two FS course rule sets, then "open" (not an FS rule set, see RULES).
+Kind = Literal["autocross", "endurance", "open", "circuit"]
+#: The layout kinds: the two FS course rule sets, then "open" (not an FS rule set, see RULES), then
+#: "circuit" (road circuits built as a centre line, see ``track_circuit``).
 #: A kind's index seeds its generator, so new kinds go at the end.
-KINDS: tuple[str, ...] = ("autocross", "endurance", "open")
+KINDS: tuple[str, ...] = ("autocross", "endurance", "open", "circuit")
 FS_KINDS: tuple[str, ...] = ("autocross", "endurance")
+#: The kinds drawn as straights and arcs to the course rules in ``RULES`` (segment tracks).
+SEGMENT_KINDS: tuple[str, ...] = ("autocross", "endurance", "open")
+CIRCUIT_KIND = "circuit"
 TWO_PI = 2.0 * math.pi
 DEG = math.pi / 180.0
 
@@ -130,9 +137,11 @@ class GeneratedLayout:
 
     Attributes:
         track: the Track (segments as in a segment file).
-        segments: the segment rows (dicts as in a YAML segment file).
+        segments: the segment rows (dicts as in a YAML segment file); for the circuit kind its design
+            primitives (straight, arc, clothoid: ``length_m``, ``curvature_start_per_m``,
+            ``curvature_end_per_m``), which the Track approximates through its centre line.
         elements: course elements in driving order.
-        rules: the course rules it was built to.
+        rules: the course rules it was built to (``CircuitRules`` for the circuit kind).
         seed, kind: what generated it.
         attempts: draws needed until every rule held (1 = first draw).
     """
@@ -140,11 +149,13 @@ class GeneratedLayout:
     track: Track
     segments: tuple[dict, ...]
     elements: tuple[Element, ...]
-    rules: CourseRules
+    rules: CourseRules | CircuitRules
     seed: int
     kind: str
     attempts: int
     cones_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    #: the circuit kind: the centre-line points [m] the Track was built from (as from a CSV), else None
+    centreline_m: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def track_width_m(self) -> float:
@@ -610,14 +621,17 @@ def element_kind(section_name: str) -> str | None:
 def _check_seed(seed: int, kind: str) -> tuple[int, CourseRules]:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError(f"track seed must be a non-negative integer, got {seed!r}")
-    if kind not in RULES:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise InputError(f"track kind must be one of {', '.join(KINDS)}, got '{kind}'")
-    return int(seed), RULES[kind]
+    return int(seed), RULES.get(kind)
 
 
 def generate_layout(seed: int, kind: Kind = "autocross") -> GeneratedLayout:
-    """The layout for ``seed`` (and ``kind``), with its elements and rules (see module docstring)."""
+    """The layout for ``seed`` (and ``kind``), with its elements and rules (see module docstring;
+    the circuit kind: :mod:`fs_lap_env.models.track_circuit`)."""
     seed, rules = _check_seed(seed, kind)
+    if kind == CIRCUIT_KIND:
+        return _circuit_layout(seed)
     rng = np.random.default_rng([seed, KINDS.index(kind)])
     for attempt in range(1, MAX_ATTEMPTS + 1):
         try:
@@ -638,9 +652,17 @@ def generate_layout(seed: int, kind: Kind = "autocross") -> GeneratedLayout:
     raise RuntimeError(f"no rule-abiding {kind} layout for seed {seed} in {MAX_ATTEMPTS} draws")
 
 
+def _circuit_layout(seed: int) -> GeneratedLayout:
+    """The circuit kind's layout: its Track comes from a centre line, as a user's CSV does."""
+    drawn, attempts = draw_circuit(seed, KINDS.index(CIRCUIT_KIND))
+    elements = tuple(Element(kind, label, first, n) for kind, label, first, n in drawn.elements)
+    return GeneratedLayout(drawn.track, drawn.primitives, elements, CIRCUIT_RULES, seed, CIRCUIT_KIND,
+                           attempts, centreline_m=drawn.xy_m)
+
+
 def generate_track(seed: int, kind: Kind = "autocross") -> Track:
-    """A closed :class:`Track` from ``seed`` (FS rules for the FS kinds; ``"open"``: see ``RULES``): the
-    same segments on every machine."""
+    """A closed :class:`Track` from ``seed`` (FS rules for the FS kinds; ``"open"``: see ``RULES``;
+    ``"circuit"``: a centre-line track, see ``track_circuit``): the same track on every machine."""
     return generate_layout(seed, kind).track
 
 
@@ -679,6 +701,8 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
     if path.suffix not in EXPORT_SUFFIXES:
         raise InputError(f"{path}: unknown track file extension '{path.suffix}' "
                          f"(use {', '.join(EXPORT_SUFFIXES)})")
+    if isinstance(layout, GeneratedLayout) and layout.centreline_m is not None:
+        return _write_centreline_layout(layout, path)
     track, rows = _segment_rows(layout)
     width = layout.track_width_m if isinstance(layout, GeneratedLayout) else 4.0
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -707,6 +731,45 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
             fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
             for x, y in xy:
                 fh.write(f"{x:.4f},{y:.4f},{half:g},{half:g}\n")
+    return path
+
+
+def _write_centreline_layout(layout: GeneratedLayout, path: Path) -> Path:
+    """A centre-line layout (the circuit kind): .csv gets the very points its Track was built from
+    (in full precision, so loading it gives the same Track), a segment file its 5 m constant-curvature
+    pieces as straights and arcs (the same pieces, so the same QSS lap)."""
+    track = layout.track
+    path.parent.mkdir(parents=True, exist_ok=True)
+    half = 0.5 * layout.track_width_m
+    if path.suffix == ".csv":
+        with path.open("w") as fh:
+            fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
+            for x, y in layout.centreline_m:
+                fh.write(f"{float(x)!r},{float(y)!r},{half:g},{half:g}\n")
+        return path
+    lengths = np.diff(track.piece_s_m)
+    segs = []
+    for i, (length, kappa) in enumerate(zip(lengths, track.piece_kappa), start=1):
+        seg = {"name": f"P{i}", "type": "straight", "length_m": float(length)}
+        if abs(kappa) * MAX_RADIUS_M > 1.0:
+            seg.update(type="arc", radius_m=float(1.0 / abs(kappa)), turn="left" if kappa > 0 else "right")
+        segs.append(seg)
+    header = {"name": track.name, "description": track.description, "source": track.source,
+              "closed": track.closed, "start": track.default_start}
+    comment = (f"# generated {layout.kind} layout; track width {layout.track_width_m:g} m; its centre line "
+               f"as {len(segs)} constant-curvature pieces")
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        text = comment + "\n" + yaml.safe_dump(header, sort_keys=False) + "segments:\n" + "".join(
+            "  - {" + ", ".join(f"{k}: {_yaml_scalar(v)}" for k, v in seg.items()) + "}\n" for seg in segs)
+        path.write_text(text)
+    else:
+        lines = [comment] + [f"{k} = {_toml_value(v)}" for k, v in header.items()]
+        for seg in segs:
+            lines.append("\n[[segments]]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in seg.items()]
+        path.write_text("\n".join(lines) + "\n")
     return path
 
 

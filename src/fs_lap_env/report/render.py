@@ -236,19 +236,26 @@ class EpisodeRenderer:
 ELEMENT_COLOURS = {
     "straight": "0.45", "constant_turn": "tab:blue", "hairpin": "tab:red", "slalom": "tab:green",
     "chicane": "tab:purple", "decreasing_radius": "tab:orange",
+    # the circuit kind's features
+    "corner": "tab:blue", "sweeper": "tab:cyan", "esses": "tab:olive", "kink": "tab:brown",
 }
 
 
 def plot_track_layout(layout, path: str | Path, title: str | None = None) -> Path:
     """Top-down view of a generated layout (``track_gen.GeneratedLayout``): track edges at its width,
-    centre line coloured by element, element labels, slalom cones, start line and driving direction."""
+    centre line coloured by element, element labels, slalom cones, start line and driving direction
+    (a circuit layout: its centre-line points, coloured by feature)."""
     from fs_lap_env.models.track_gen import sample_centreline
 
     plt = _plt()
     segs = list(layout.segments)
     half = 0.5 * layout.track_width_m
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
-    xy_all, s_all = sample_centreline(segs, 0.5)
+    if layout.centreline_m is None:
+        xy_all, s_all = sample_centreline(segs, 0.5)
+    else:  # a centre-line layout (the circuit kind): the points its Track was built from
+        xy_all = np.asarray(layout.centreline_m)
+        s_all = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy_all, axis=0).T))))
     closed = np.vstack([xy_all, xy_all[:1]])
     tangent = np.gradient(closed, axis=0)
     tangent /= np.hypot(*tangent.T)[:, None]

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from fs_lap_env.errors import InputError, format_pydantic_error
 from fs_lap_env.models.track import Track, load_track
-from fs_lap_env.models.track_gen import FS_KINDS, KINDS as TRACK_KINDS
+from fs_lap_env.models.track_gen import FS_KINDS, SEGMENT_KINDS, KINDS as TRACK_KINDS
 from fs_lap_env.models.track_gen import generate_track
 from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, lane_constants, load_vehicle
 from fs_lap_env.sim import layout as lay
@@ -55,7 +55,7 @@ TIME_LIMIT_FACTOR_MAX = 100.0
 VARIATION_MAX = 0.5  # largest relative range of a randomised vehicle parameter
 
 #: ``track_kind``'s values: a generator kind (``track_gen.KINDS``) or a mix of them (``generated_kind``).
-TrackKind = Literal["autocross", "endurance", "open", "mixed", "mixed_open"]
+TrackKind = Literal["autocross", "endurance", "open", "circuit", "mixed", "mixed_open", "mixed_all"]
 
 # The allowed values of every LapConfig field, as its errors state them.
 ALLOWED = {
@@ -63,8 +63,9 @@ ALLOWED = {
               "each reset) or a list of 1…100000 names / paths / Tracks (a pool)"),
     "track_seeds": f"two integers (low, high), 0 ≤ low < high ≤ {TRACK_SEED_MAX}: generated-track seeds "
                    "[low, high)",
-    "track_kind": "'autocross', 'endurance', 'open', 'mixed' or 'mixed_open' (generated tracks; mixed: "
-                  "even seeds autocross, odd seeds endurance; mixed_open: seed % 3 = 0 autocross, 1 "
+    "track_kind": "'autocross', 'endurance', 'open', 'circuit', 'mixed', 'mixed_open' or 'mixed_all' "
+                  "(generated tracks; mixed: even seeds autocross, odd seeds endurance; mixed_all: seed % 4 "
+                  "= 0 autocross, 1 endurance, 2 open, 3 circuit; mixed_open: seed % 3 = 0 autocross, 1 "
                   "endurance, 2 open)",
     "vehicle": "a preset name, a vehicle YAML path or a VehicleParams",
     "dt_s": f"a number {DT_MIN_S} ≤ dt_s ≤ {DT_MAX_S} s, with dt_s / substeps ≤ {SUBSTEP_MAX_S} s",
@@ -290,11 +291,14 @@ def _config_error_line(exc: ValidationError, settings: dict[str, Any]) -> str:
 def generated_kind(seed: int, track_kind: str) -> str:
     """The layout kind of generated seed ``seed``: ``track_kind``, or for ``"mixed"`` autocross on
     even seeds and endurance on odd ones, for ``"mixed_open"`` autocross, endurance and open
-    (``track_gen.RULES``) by ``seed % 3``."""
+    (``track_gen.RULES``) by ``seed % 3``, for ``"mixed_all"`` every kind of ``track_gen.KINDS``
+    (autocross, endurance, open, circuit) by ``seed % 4``."""
     if track_kind == "mixed":
         return FS_KINDS[seed % 2]
     if track_kind == "mixed_open":
-        return TRACK_KINDS[seed % 3]
+        return SEGMENT_KINDS[seed % 3]
+    if track_kind == "mixed_all":
+        return TRACK_KINDS[seed % len(TRACK_KINDS)]
     return track_kind
 
 
