@@ -7,6 +7,7 @@ centre line), not from the generator's own bookkeeping.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import subprocess
@@ -14,14 +15,18 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fs_lap_env.cli.main import main as cli_main
 from fs_lap_env.errors import InputError
 from fs_lap_env.models.track import load_track
+from fs_lap_env.models.track_circuit import CIRCUIT_RULES
 from fs_lap_env.models.track_gen import (
     FS_KINDS,
     KINDS,
     RULES,
+    SEGMENT_KINDS,
     element_kind,
     generate_layout,
     generate_track,
@@ -111,14 +116,14 @@ def check_rules(seed: int, kind: str) -> None:
     assert 20.0 < t < 300.0, where
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", SEGMENT_KINDS)
 def test_rules_hold_fast(kind):
     for seed in FAST_SEEDS if kind in FS_KINDS else range(8):
         check_rules(seed, kind)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", SEGMENT_KINDS)
 def test_rules_hold_1000_seeds(kind):
     # the FS kinds over 1 000 seeds; the open kind (not FS rules, 2-4x longer laps) over 200
     for seed in SLOW_SEEDS if kind in FS_KINDS else range(200):
@@ -253,3 +258,168 @@ def test_env_reference_driver_laps_a_generated_track(kind, seed):
     lap = run_episode(env, QSSReferenceAgent(env), seed=0)["lap"]
     assert lap["finished"] and not lap["crashed"]
     assert 0.999 <= lap["ratio_to_qss"] <= 1.01
+
+
+# ---------------------------------------------------------------------------
+# The circuit kind (a centre-line track, not FS rules)
+# ---------------------------------------------------------------------------
+
+def test_segment_kinds_unchanged_by_the_circuit_kind():
+    # digests of seeds 0-5 of each segment kind, taken with the generator before the circuit kind
+    # existed: adding a kind must not change any seed's segments
+    want = {"autocross": "f31cd816a9eb2ee3ddf23f83ba1576c5d31b489fbe5a3cfbdaff2693eede5e6e",
+            "endurance": "aaf55df81514767e51bbb8d18232a0b48f6e843978990d8c9086b5b07e8f6369",
+            "open": "c9d1905911be85a0d4bc1a4929d5fb0141260fe967f05829ed3ff456668f9b29"}
+    for kind, digest in want.items():
+        h = hashlib.sha256()
+        for seed in range(6):
+            h.update(repr([tuple(sorted(s.items())) for s in generate_layout(seed, kind).segments]).encode())
+        assert h.hexdigest() == digest, kind
+
+
+def _straights_m(track) -> list[float]:
+    """Straight lengths as the centre-line loader names sections, one across the start line merged."""
+    secs = track.sections
+    out = [s.length_m for s in secs if s.kind == "straight"]
+    if secs[0].kind == "straight" and secs[-1].kind == "straight" and len(secs) > 1:
+        out = [secs[0].length_m + secs[-1].length_m] + out[1:-1]
+    return out
+
+
+def check_circuit(seed: int) -> None:
+    rules = CIRCUIT_RULES
+    lay = generate_layout(seed, "circuit")
+    track = lay.track
+    where = f"circuit seed {seed}"
+    assert track.closed and track.default_start == "flying", where
+    # lap length and radius bounds (of the Track the solvers see: its 5 m pieces)
+    assert 2000.0 <= track.length_m <= 7000.0, where
+    assert track.min_radius_m >= rules.min_radius_m >= 2.5, (where, track.min_radius_m)
+    # closes: the design points start at the origin heading +x and their last step leads back to it;
+    # the Track turns through ±360° (its curvature integrated over the lap)
+    xy = lay.centreline_m
+    assert np.array_equal(xy[0], [0.0, 0.0])
+    last = np.hypot(*xy[-1])
+    assert 0.25 * rules.sample_ds_m <= last <= rules.sample_ds_m + 1e-9, where
+    first_dir = math.atan2(xy[1, 1], xy[1, 0])
+    assert abs(first_dir) < 1e-9, where  # the first step runs along +x (the main straight)
+    turning = float(np.sum(track.piece_kappa * np.diff(track.piece_s_m)))
+    assert abs(abs(turning) - 2 * math.pi) < 1e-3 * 2 * math.pi, (where, turning)
+    # continuously varying curvature: each design primitive starts at the curvature the last ended
+    prims = lay.segments
+    ends = [p["curvature_end_per_m"] for p in prims]
+    starts = [p["curvature_start_per_m"] for p in prims]
+    assert starts[0] == 0.0 and ends[-1] == 0.0
+    assert starts[1:] == ends[:-1], where
+    assert max(abs(k) for k in starts + ends) <= 1.0 / rules.hairpin_radius_m[0] + 1e-12
+    # straights (|kappa| < 1/200 1/m, as the loader names them) up to 1.2 km
+    assert max(_straights_m(track)) <= 1200.0, where
+    # no self-crossing: on the Track's own centre line, points further apart along the track than
+    # pi/2 * clearance (+ a piece) are at least a track width apart
+    pts = track.geometry()[:-1]
+    s = track.piece_s_m[:-1]
+    d = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
+    gap = np.abs(s[:, None] - s[None, :])
+    gap = np.minimum(gap, track.length_m - gap)
+    far = gap > 0.5 * math.pi * rules.clearance_m + 5.0
+    assert float(d[far].min()) >= rules.track_width_m, where
+    # loads and solves for the consistent car, fast enough to need the long straights
+    res = solve_qss(track, "ojaswat2020_consistent", resolution_m=1.0)
+    assert 40.0 < res.lap_time_s < 400.0, where
+    assert np.all(res.v_m_s > 0)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(min_value=0, max_value=2**32 - 1))
+def test_circuit_properties(seed):
+    check_circuit(seed)
+
+
+@pytest.mark.slow
+def test_circuit_properties_200_seeds():
+    for seed in range(200):
+        check_circuit(seed)
+
+
+def test_circuit_determinism_and_golden_values(tmp_path):
+    a, b = generate_layout(3, "circuit"), generate_layout(3, "circuit")
+    assert a.segments == b.segments and np.array_equal(a.centreline_m, b.centreline_m)
+    assert np.array_equal(a.track.piece_kappa, b.track.piece_kappa)
+    assert not np.array_equal(generate_layout(4, "circuit").centreline_m[:50], a.centreline_m[:50])
+    # measured once; a change here means seeds no longer give the circuits they used to
+    golden = {0: (50, 673, 3241.2546430856964), 1: (56, 1001, 4851.840183591887),
+              2: (58, 745, 3591.485067854535)}
+    for seed, (nprim, npts, length) in golden.items():
+        lay = generate_layout(seed, "circuit")
+        assert (len(lay.segments), len(lay.centreline_m)) == (nprim, npts)
+        assert lay.track.length_m == pytest.approx(length, rel=1e-9)
+    assert generate_layout(0, "circuit").centreline_m[100, 0] == pytest.approx(498.75452239875403, rel=1e-12)
+    # the same points in a fresh process
+    code = ("from fs_lap_env.models.track_gen import generate_layout as g;"
+            "print(repr(g(9, 'circuit').centreline_m.tolist()))")
+    env = dict(os.environ, PYTHONHASHSEED="7")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == repr(generate_layout(9, "circuit").centreline_m.tolist())
+
+
+def test_circuit_goes_through_the_centreline_loader(tmp_path):
+    """The circuit's Track is what loading its centre line as a user's CSV gives, bit for bit; its
+    YAML export (the 5 m pieces) laps the same."""
+    from fs_lap_env.models.track import track_from_centreline
+
+    lay = generate_layout(12, "circuit")
+    direct = track_from_centreline("x", lay.centreline_m, closed=True)
+    assert np.array_equal(direct.piece_kappa, lay.track.piece_kappa)
+    assert np.array_equal(direct.piece_s_m, lay.track.piece_s_m)
+    csv_path = write_track(lay, tmp_path / "c.csv")
+    assert csv_path.read_text().splitlines()[0] == "x_m,y_m,w_tr_right_m,w_tr_left_m"
+    assert csv_path.read_text().splitlines()[1] == "0.0,0.0,6,6"
+    back = load_track(csv_path)
+    assert np.array_equal(back.piece_kappa, lay.track.piece_kappa)
+    assert np.array_equal(back.piece_s_m, lay.track.piece_s_m)
+    t0 = lap_time(lay.track, "ojaswat2020_consistent", resolution_m=0.5)
+    for suffix in (".yaml", ".toml"):
+        seg = load_track(write_track(lay, tmp_path / f"c{suffix}"))
+        np.testing.assert_allclose(seg.piece_s_m, lay.track.piece_s_m, rtol=0, atol=1e-9)
+        assert lap_time(seg, "ojaswat2020_consistent", resolution_m=0.5) == pytest.approx(t0, rel=1e-9)
+
+
+def test_circuit_features_and_speeds():
+    """Over a few seeds: every feature kind appears, the straights reach past the open kind's and
+    the consistent car reaches its top speed band (fb2020's 45 m/s and more)."""
+    seen, longest, vmax = set(), 0.0, []
+    for seed in range(12):
+        lay = generate_layout(seed, "circuit")
+        seen |= {el.kind for el in lay.elements}
+        longest = max(longest, max(_straights_m(lay.track)))
+        if seed < 4:
+            vmax.append(solve_qss(lay.track, "ojaswat2020_consistent", resolution_m=1.0).v_m_s.max())
+    assert seen == {"straight", "corner", "sweeper", "hairpin", "decreasing_radius", "chicane", "esses",
+                    "kink"}
+    assert longest > RULES["open"].straight_max_m
+    assert min(vmax) > 45.0
+
+
+def test_circuit_everywhere_a_kind_is_taken(tmp_path, capsys):
+    from fs_lap_env.envs.lap import FSLapEnv
+    from fs_lap_env.sim.engine import generated_kind
+
+    many = generate_tracks([5, 6], "circuit")
+    assert [tr.name for tr in many] == ["gen_circuit_5", "gen_circuit_6"]
+    assert np.array_equal(many[0].piece_kappa, generate_track(5, "circuit").piece_kappa)
+    out, png = tmp_path / "c.csv", tmp_path / "c.png"
+    assert cli_main(["tracks", "generate", "--seed", "5", "--kind", "circuit", "--out", str(out),
+                     "--plot", str(png), "--json"]) == 0
+    assert '"kind": "circuit"' in capsys.readouterr().out
+    assert np.array_equal(load_track(out).piece_kappa, many[0].piece_kappa)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [generated_kind(s, "mixed_all") for s in range(4)] == list(KINDS)
+    assert [generated_kind(s, "mixed_open") for s in range(3)] == list(SEGMENT_KINDS)
+    env = FSLapEnv(track="generated", track_seeds=(20, 22), track_kind="circuit",
+                   vehicle="ojaswat2020_consistent")
+    _, info = env.reset(seed=0)
+    assert info["track"] in ("gen_circuit_20", "gen_circuit_21")
+    seed = int(info["track"].rsplit("_", 1)[1])
+    assert info["qss_lap_time_s"] == pytest.approx(
+        lap_time(generate_track(seed, "circuit"), "ojaswat2020_consistent",
+                 resolution_m=env.engine.config.qss_resolution_m), rel=1e-6)

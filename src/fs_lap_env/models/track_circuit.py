@@ -43,6 +43,7 @@ DEG = math.pi / 180.0
 MAX_ATTEMPTS = 400
 _GL_NODES = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))  # Gauss–Legendre on [0, 1]
 _GL_WEIGHTS = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+MIN_CLOTHOID_M = 15.0  # shortest entry / exit clothoid of a corner (shorter only in a corner too small) [m]
 
 
 @dataclass(frozen=True)
@@ -127,10 +128,13 @@ def _points(p: Primitive, x: float, y: float, th: float, ds_m: float) -> tuple[l
 
 
 def _corner(turn_rad: float, radius_m: float, f_in: float, f_out: float) -> list[Primitive]:
-    """Entry clothoid (a share ``f_in`` of the turn), arc at ``radius_m``, exit clothoid (``f_out``)."""
+    """Entry clothoid (a share ``f_in`` of the turn), arc at ``radius_m``, exit clothoid (``f_out``);
+    each clothoid at least ``MIN_CLOTHOID_M`` long where the turn allows (at most half the turn)."""
     side = 1.0 if turn_rad > 0 else -1.0
     a = abs(turn_rad)
     k = side / radius_m
+    f_min = MIN_CLOTHOID_M / (2.0 * a * radius_m)
+    f_in, f_out = min(max(f_in, f_min), 0.5), min(max(f_out, f_min), 0.5)
     prims = [(2.0 * f_in * a * radius_m, 0.0, k)]
     arc = (1.0 - f_in - f_out) * a * radius_m
     if arc > 1e-9:
