@@ -347,14 +347,17 @@ def test_circuit_determinism_and_golden_values(tmp_path):
     assert np.array_equal(a.track.piece_kappa, b.track.piece_kappa)
     assert not np.array_equal(generate_layout(4, "circuit").centreline_m[:50], a.centreline_m[:50])
     # measured once; a change here means seeds no longer give the circuits they used to
-    golden = {0: (50, 673, 3241.2546430856964), 1: (56, 1001, 4851.840183591887),
-              2: (58, 745, 3591.485067854535)}
+    golden = {0: (79, 1062, 5112.605476740098), 1: (104, 1339, 6440.082397896331),
+              2: (60, 819, 3950.402554497833)}
     for seed, (nprim, npts, length) in golden.items():
         lay = generate_layout(seed, "circuit")
         assert (len(lay.segments), len(lay.centreline_m)) == (nprim, npts)
         assert lay.track.length_m == pytest.approx(length, rel=1e-9)
-    assert generate_layout(0, "circuit").centreline_m[100, 0] == pytest.approx(498.75452239875403, rel=1e-12)
-    # the same points in a fresh process
+    assert generate_layout(0, "circuit").centreline_m[100, 0] == pytest.approx(486.3824779960307, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_circuit_same_in_a_fresh_process():
     code = ("from fs_lap_env.models.track_gen import generate_layout as g;"
             "print(repr(g(9, 'circuit').centreline_m.tolist()))")
     env = dict(os.environ, PYTHONHASHSEED="7")
@@ -400,8 +403,8 @@ def test_circuit_features_and_speeds():
     assert min(vmax) > 45.0
 
 
+@pytest.mark.slow
 def test_circuit_everywhere_a_kind_is_taken(tmp_path, capsys):
-    from fs_lap_env.envs.lap import FSLapEnv
     from fs_lap_env.sim.engine import generated_kind
 
     many = generate_tracks([5, 6], "circuit")
@@ -415,6 +418,13 @@ def test_circuit_everywhere_a_kind_is_taken(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [generated_kind(s, "mixed_all") for s in range(4)] == list(KINDS)
     assert [generated_kind(s, "mixed_open") for s in range(3)] == list(SEGMENT_KINDS)
+
+
+@pytest.mark.slow
+def test_circuit_in_the_env():
+    """FSLap's track="generated" with track_kind="circuit" draws circuits, with their QSS reference."""
+    from fs_lap_env.envs.lap import FSLapEnv
+
     env = FSLapEnv(track="generated", track_seeds=(20, 22), track_kind="circuit",
                    vehicle="ojaswat2020_consistent")
     _, info = env.reset(seed=0)

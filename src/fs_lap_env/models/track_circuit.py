@@ -54,7 +54,7 @@ class CircuitRules:
 
     kind: str = "circuit"
     lap_length_m: tuple[float, float] = (2000.0, 7000.0)  # accepted lap length (of the loaded Track)
-    design_length_m: tuple[float, float] = (2300.0, 6700.0)  # lap length the draw aims at
+    design_length_m: tuple[float, float] = (2300.0, 7800.0)  # lap length the draw aims at
     straight_max_m: float = 1200.0  # longest straight (|κ| < 1/200 m⁻¹ in the loaded Track)
     main_straight_m: tuple[float, float] = (350.0, 1100.0)  # drawn length of the start/finish straight
     min_radius_m: float = 12.0  # tightest radius of the loaded Track (its 5 m pieces)
@@ -241,7 +241,10 @@ class CircuitDraw:
 def _draw(rng: np.random.Generator, rules: CircuitRules, name: str, source: str) -> CircuitDraw:
     """One candidate circuit (raises _Rejected when a check fails)."""
     direction = _sign(rng)  # + anticlockwise lap
-    target = _u(rng, *rules.design_length_m)
+    # aimed-at lap length, weighted towards long laps: they are refused more often and close shorter,
+    # so that accepted laps spread over the whole band
+    lo, hi = rules.design_length_m
+    target = lo + (hi - lo) * math.sqrt(rng.random())
     n_features = max(5, round(target / 1000.0 * _u(rng, *rules.features_per_km)))
     kinds = list(CIRCUIT_WEIGHTS)
     cum = np.cumsum([CIRCUIT_WEIGHTS[k] for k in kinds])
@@ -322,6 +325,8 @@ def _draw(rng: np.random.Generator, rules: CircuitRules, name: str, source: str)
         nxt = split if i == n_features - 1 else lengths[i + 1]
         if nxt > 1e-9:
             add("straight", [((nxt, 0.0, 0.0), 0)])
+    if _longest_straight_run_m(prims) > rules.straight_max_m:
+        raise _Rejected("a straight is too long")  # (checked again on the Track: this saves a spline fit)
     xy = _place(lengths, split, heading, local_pts, rules.sample_ds_m)
     if _crosses(xy, rules.clearance_m, rules.sample_ds_m):
         raise _Rejected("the track runs within the clearance of itself")
@@ -334,6 +339,24 @@ def _draw(rng: np.random.Generator, rules: CircuitRules, name: str, source: str)
     if max(circuit_straights_m(track), default=0.0) > rules.straight_max_m:
         raise _Rejected("a straight is too long")
     return CircuitDraw(tuple(prims), tuple(elements), xy, track)
+
+
+def _longest_straight_run_m(prims: list[dict]) -> float:
+    """Longest run [m] of the design lap with |κ| < 1/200 m⁻¹ (what the loader will call a straight),
+    round the start line too; a clothoid contributes the part of it below that curvature."""
+    flat = 1.0 / 200.0
+    runs, run = [], 0.0
+    for row in prims + prims:  # twice round: a run across the start line is seen whole
+        k0, k1, length = abs(row["curvature_start_per_m"]), abs(row["curvature_end_per_m"]), row["length_m"]
+        if max(k0, k1) < flat:
+            run += length
+            continue
+        if k0 < flat:  # a clothoid leaving the flat run
+            run += length * (flat - k0) / (k1 - k0)
+        runs.append(run)
+        run = length * (flat - k1) / (k0 - k1) if k1 < flat else 0.0
+    runs.append(run)
+    return max(runs)
 
 
 def _close_position(want: list[float], heading: list[float], local: list, direction: float,
