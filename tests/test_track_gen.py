@@ -247,7 +247,8 @@ def test_cli_generate(tmp_path, capsys):
     assert "fb2020_endurance" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("kind,seed", [("autocross", 3), ("endurance", 4), ("endurance", 1_000_000)])
+@pytest.mark.parametrize("kind,seed", [("autocross", 3), ("endurance", 4), ("endurance", 1_000_000),
+                                       ("circuit", 1_000_001)])
 def test_env_reference_driver_laps_a_generated_track(kind, seed):
     """The env takes a generated Track; the QSS reference driver finishes it at the QSS time
     (within the time-step error) and never beats it."""
@@ -385,6 +386,18 @@ def test_circuit_goes_through_the_centreline_loader(tmp_path):
         seg = load_track(write_track(lay, tmp_path / f"c{suffix}"))
         np.testing.assert_allclose(seg.piece_s_m, lay.track.piece_s_m, rtol=0, atol=1e-9)
         assert lap_time(seg, "ojaswat2020_consistent", resolution_m=0.5) == pytest.approx(t0, rel=1e-9)
+
+
+def test_write_track_of_a_centreline_track_keeps_its_pieces(tmp_path):
+    """A centre-line Track (a circuit from generate_track, not its layout) written as a segment file
+    keeps its pieces (its named corners are not arcs of one radius) and laps the same."""
+    track = generate_track(5, "circuit")
+    t0 = lap_time(track, "ojaswat2020_consistent", resolution_m=0.5)
+    seg = load_track(write_track(track, tmp_path / "c.yaml"))
+    np.testing.assert_allclose(seg.piece_s_m, track.piece_s_m, rtol=0, atol=1e-9)
+    assert lap_time(seg, "ojaswat2020_consistent", resolution_m=0.5) == pytest.approx(t0, rel=1e-9)
+    back = load_track(write_track(track, tmp_path / "c.csv"))  # its spline points, through the loader again
+    assert back.length_m == pytest.approx(track.length_m, rel=1e-3)
 
 
 def test_circuit_features_and_speeds():

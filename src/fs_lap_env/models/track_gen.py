@@ -702,7 +702,11 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
         raise InputError(f"{path}: unknown track file extension '{path.suffix}' "
                          f"(use {', '.join(EXPORT_SUFFIXES)})")
     if isinstance(layout, GeneratedLayout) and layout.centreline_m is not None:
-        return _write_centreline_layout(layout, path)
+        return _write_centreline_track(layout.track, layout.centreline_m, layout.track_width_m, path,
+                                       f"generated {layout.kind} layout")
+    if isinstance(layout, Track) and layout.xy_m is not None:  # a centre-line Track (e.g. a circuit)
+        return _write_centreline_track(layout, layout.xy_m[:-1] if layout.closed else layout.xy_m, 4.0, path,
+                                       "centre-line track")
     track, rows = _segment_rows(layout)
     width = layout.track_width_m if isinstance(layout, GeneratedLayout) else 4.0
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -734,17 +738,18 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
     return path
 
 
-def _write_centreline_layout(layout: GeneratedLayout, path: Path) -> Path:
-    """A centre-line layout (the circuit kind): .csv gets the very points its Track was built from
-    (in full precision, so loading it gives the same Track), a segment file its 5 m constant-curvature
-    pieces as straights and arcs (the same pieces, so the same QSS lap)."""
-    track = layout.track
+def _write_centreline_track(track: Track, points_m: np.ndarray, width_m: float, path: Path,
+                            what: str) -> Path:
+    """A centre-line track (the circuit kind, or any Track from a centre line): .csv gets ``points_m``
+    (a circuit layout: the very points its Track was built from, in full precision, so loading the file
+    gives the same Track), a segment file the Track's constant-curvature pieces as straights and arcs
+    (the same pieces, so the same QSS lap)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    half = 0.5 * layout.track_width_m
+    half = 0.5 * width_m
     if path.suffix == ".csv":
         with path.open("w") as fh:
             fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
-            for x, y in layout.centreline_m:
+            for x, y in points_m:
                 fh.write(f"{float(x)!r},{float(y)!r},{half:g},{half:g}\n")
         return path
     lengths = np.diff(track.piece_s_m)
@@ -756,8 +761,8 @@ def _write_centreline_layout(layout: GeneratedLayout, path: Path) -> Path:
         segs.append(seg)
     header = {"name": track.name, "description": track.description, "source": track.source,
               "closed": track.closed, "start": track.default_start}
-    comment = (f"# generated {layout.kind} layout; track width {layout.track_width_m:g} m; its centre line "
-               f"as {len(segs)} constant-curvature pieces")
+    comment = (f"# {what}; track width {width_m:g} m; its centre line as {len(segs)} constant-curvature "
+               "pieces")
     if path.suffix in (".yaml", ".yml"):
         import yaml
 
