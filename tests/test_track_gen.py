@@ -446,3 +446,6 @@ def test_circuit_in_the_env():
     assert info["qss_lap_time_s"] == pytest.approx(
         lap_time(generate_track(seed, "circuit"), "ojaswat2020_consistent",
                  resolution_m=env.engine.config.qss_resolution_m), rel=1e-6)
+    mixed = FSLapEnv(track="generated", track_seeds=(0, 8), track_kind="mixed_all")
+    assert mixed.reset(seed=0, options={"track_seed": 7})[1]["track"] == "gen_circuit_7"
+    assert mixed.reset(seed=0, options={"track_seed": 6})[1]["track"] == "gen_open_6"

@@ -56,6 +56,8 @@ VARIATION_MAX = 0.5  # largest relative range of a randomised vehicle parameter
 
 #: ``track_kind``'s values: a generator kind (``track_gen.KINDS``) or a mix of them (``generated_kind``).
 TrackKind = Literal["autocross", "endurance", "open", "circuit", "mixed", "mixed_open", "mixed_all"]
+#: ``track_kind="mixed_all"``: the kind of generated seed n is ``MIXED_ALL_KINDS[n % 4]``.
+MIXED_ALL_KINDS: tuple[str, ...] = TRACK_KINDS[:4]  # autocross, endurance, open, circuit
 
 # The allowed values of every LapConfig field, as its errors state them.
 ALLOWED = {
@@ -291,14 +293,14 @@ def _config_error_line(exc: ValidationError, settings: dict[str, Any]) -> str:
 def generated_kind(seed: int, track_kind: str) -> str:
     """The layout kind of generated seed ``seed``: ``track_kind``, or for ``"mixed"`` autocross on
     even seeds and endurance on odd ones, for ``"mixed_open"`` autocross, endurance and open
-    (``track_gen.RULES``) by ``seed % 3``, for ``"mixed_all"`` every kind of ``track_gen.KINDS``
-    (autocross, endurance, open, circuit) by ``seed % 4``."""
+    (``track_gen.RULES``) by ``seed % 3``, for ``"mixed_all"`` those and the circuit kind by ``seed % 4``
+    (``MIXED_ALL_KINDS``)."""
     if track_kind == "mixed":
         return FS_KINDS[seed % 2]
     if track_kind == "mixed_open":
         return SEGMENT_KINDS[seed % 3]
     if track_kind == "mixed_all":
-        return TRACK_KINDS[seed % len(TRACK_KINDS)]
+        return MIXED_ALL_KINDS[seed % len(MIXED_ALL_KINDS)]
     return track_kind
 
 
