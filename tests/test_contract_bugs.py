@@ -1,4 +1,4 @@
-"""Issue 7 §1: every bug a hostile test found, reproduced through the public API only.
+"""The env contract: every bug a hostile test found, reproduced through the public API only.
 
 The envs are reached as a user reaches them: ``gymnasium.make("FSLap-v0", ...)``,
 ``fs_lap_env.envs.lap.FSLapEnv``, ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``,
@@ -37,16 +37,6 @@ PRESETS = ["ojaswat2020", "ojaswat2020_consistent"]
 TIME_STEP_ERROR_REL = 1e-3
 
 
-FIXED_BUGS = {1, 2, 3, 4, 5, 6, 8, 9}
-
-
-def open_bug(n: int):
-    """A test that reproduces issue 7 §1 bug n: a strict xfail until the bug is in FIXED_BUGS."""
-    if n in FIXED_BUGS:
-        return pytest.mark.issue7(bug=n)
-    return pytest.mark.xfail(strict=True, reason=f"issue 7 §1 bug {n}")
-
-
 def run(env, policy, seed=0, options=None, max_steps=1_000_000):
     """One episode; policy(env, k) -> action. Returns (return, final info, steps)."""
     obs, info = env.reset(seed=seed, options=options)
@@ -77,7 +67,6 @@ def v_top(obs, info) -> float:
 # 1. Multi-lap standing start: one standing QSS lap, then flying laps
 # ---------------------------------------------------------------------------
 
-@open_bug(1)
 @pytest.mark.parametrize("track, laps", [("skidpad", 3), ("fb2020_endurance", 2)])
 def test_multilap_standing_reference_is_one_standing_lap_then_flying_laps(track, laps):
     standing = FSLapEnv(track=track, start="standing").qss.lap_time_s
@@ -94,7 +83,6 @@ def test_multilap_standing_reference_is_one_standing_lap_then_flying_laps(track,
     assert ret == pytest.approx(expected - lap["lap_time_s"], abs=1e-6)
 
 
-@open_bug(1)
 def test_multilap_standing_privileged_observation_is_flying_after_the_first_lap():
     """The privileged QSS speed is the standing profile in lap 1 and the flying one after."""
     standing = FSLapEnv(track="skidpad", start="standing").qss
@@ -138,7 +126,7 @@ def _throttle_then_reference_lap(env, switch_m):
 
 @pytest.mark.parametrize("weight", [0.0, 2.0])
 @pytest.mark.parametrize("vehicle", ["ojaswat2020",
-                                     pytest.param("ojaswat2020_consistent", marks=open_bug(2))])
+                                     "ojaswat2020_consistent"])
 def test_full_throttle_into_the_first_corner_then_reference_does_not_beat_qss(vehicle, weight):
     """fb2020: flat out to (or past) the first braking point, then the reference driver."""
     env = gym.make("FSLap-v0", track="fb2020_endurance", vehicle=vehicle, overspeed="penalty",
@@ -156,7 +144,7 @@ def test_full_throttle_into_the_first_corner_then_reference_does_not_beat_qss(ve
 
 
 @pytest.mark.parametrize("vehicle", ["ojaswat2020",
-                                     pytest.param("ojaswat2020_consistent", marks=open_bug(2))])
+                                     "ojaswat2020_consistent"])
 def test_a_big_overspeed_is_not_an_instant_stop(vehicle):
     """Far too fast into a slow corner: the slide takes no more speed than braking over the
     same path could, or what it takes beyond that costs time (see the env docstring)."""
@@ -176,7 +164,6 @@ def test_a_big_overspeed_is_not_an_instant_stop(vehicle):
 # 3. A start faster than the QSS
 # ---------------------------------------------------------------------------
 
-@open_bug(3)
 def test_reset_faster_than_the_qss_is_refused():
     env = gym.make("FSLap-v0", track="fb2020_endurance")
     with pytest.raises(InputError, match="v_m_s"):
@@ -188,14 +175,12 @@ def test_reset_faster_than_the_qss_is_refused():
     assert info["v_m_s"] == q_speed
 
 
-@open_bug(3)
 def test_standing_start_options_cannot_roll():
     env = gym.make("FSLap-v0", track="acceleration")
     with pytest.raises(InputError, match="v_m_s"):
         env.reset(options={"v_m_s": 5.0})
 
 
-@open_bug(3)
 @pytest.mark.parametrize("track", ["fb2020_endurance", "skidpad"])
 def test_random_start_speed_above_one_is_clamped_to_the_qss(track):
     env = gym.make("FSLap-v0", track=track, random_start=True, random_start_speed=(1.2, 1.5))
@@ -220,7 +205,6 @@ def test_random_starts_never_give_a_positive_return():
 # 4. A sub-step longer than the lap
 # ---------------------------------------------------------------------------
 
-@open_bug(4)
 def test_substep_longer_than_the_lap_wraps_the_position():
     tiny = track_from_segments("tiny", [{"type": "arc", "radius_m": 5.0, "length_m": 0.5}], closed=True)
     env = gym.make("FSLap-v0", track=tiny, dt_s=0.1, substeps=1, laps=20, observe_lap_fraction=True,
@@ -270,7 +254,6 @@ for track, preview in (("skidpad", (1.0, 1e15)), ("fb2020_endurance", (1.0, 1e15
 """
 
 
-@open_bug(5)
 def test_huge_preview_distance_does_not_hang():
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", HANG_SCRIPT], capture_output=True, text=True, timeout=60)
@@ -285,7 +268,6 @@ def test_huge_preview_distance_does_not_hang():
 # 6. A lap that finishes and crashes in the same step
 # ---------------------------------------------------------------------------
 
-@open_bug(6)
 @pytest.mark.parametrize("vehicle", PRESETS)
 def test_finish_and_crash_in_one_step_has_no_lap_time(vehicle):
     """Full throttle on a 15 m closed track: crossing the line too fast for the corner after it."""
@@ -304,7 +286,7 @@ def test_finish_and_crash_in_one_step_has_no_lap_time(vehicle):
 # 8. A crash is never worth more than finishing slowly
 # ---------------------------------------------------------------------------
 
-@pytest.mark.parametrize("track", [pytest.param("generated_7km", marks=open_bug(8)), "fb2020_endurance"])
+@pytest.mark.parametrize("track", ["generated_7km", "fb2020_endurance"])
 def test_crash_is_worth_less_than_finishing_slowly(track):
     """Crashing at the first corner must return less than a lap at 1.09 × the QSS (return −0.09 T):
     the rule (env docstring): a crash costs the QSS time still to go plus crash_penalty_s, so it
@@ -318,7 +300,6 @@ def test_crash_is_worth_less_than_finishing_slowly(track):
     assert info["rewards"]["crash"] < -20.0 or info["distance_m"] > 0.99 * info["lap"]["distance_m"]
 
 
-@open_bug(8)
 @pytest.mark.parametrize("fraction", [0.0, 0.3, 0.8])
 def test_a_crash_anywhere_is_worse_than_finishing_the_rest_at_twice_the_qss_time(fraction):
     """generated_7km: the reference driver to a fraction of the lap, then flat out until the crash."""
@@ -345,7 +326,6 @@ def test_a_crash_anywhere_is_worse_than_finishing_the_rest_at_twice_the_qss_time
 # 9. The envs' edges
 # ---------------------------------------------------------------------------
 
-@open_bug(9)
 def test_step_after_terminated_raises_and_does_not_run_the_clock():
     env = FSLapEnv(track="skidpad")
     run(env, const(1.0))
@@ -358,7 +338,6 @@ def test_step_after_terminated_raises_and_does_not_run_the_clock():
     assert info["lap_time_s"] == pytest.approx(0.05)
 
 
-@open_bug(9)
 def test_step_before_reset_raises_a_clear_error():
     env = FSLapEnv(track="skidpad")
     with pytest.raises(InputError, match="reset"):
@@ -370,9 +349,8 @@ def test_step_before_reset_raises_a_clear_error():
         venv.step(np.zeros((2, 1), dtype=np.float32))
 
 
-@pytest.mark.parametrize("action", [pytest.param(a, marks=open_bug(9)) for a in
-                                    ("3", None, {"a": 1}, 1 + 2j, 2 ** 70, -2 ** 70, True, np.array(["x"]),
-                                     object())] + [2.5, [1, 2]])
+@pytest.mark.parametrize("action", ["3", None, {"a": 1}, 1 + 2j, 2 ** 70, -2 ** 70, True, np.array(["x"]),
+                                     object(), 2.5, [1, 2]])
 def test_discrete_bad_actions_give_input_error(action):
     env = gym.make("FSLapDiscrete-v0", track="skidpad").unwrapped
     env.reset(seed=0)
@@ -388,7 +366,6 @@ def test_discrete_good_actions_still_work(action):
     assert obs in env.observation_space
 
 
-@open_bug(9)
 @pytest.mark.parametrize("options", [{"s_m": None}, {"v_m_s": None}, {"s_m": "10"}, {"v_m_s": [1.0]},
                                      {"s_m": True}, {"s_m": 1 + 0j}])
 def test_reset_options_of_the_wrong_type_give_input_error(options):
@@ -418,15 +395,7 @@ SEARCH_TRACKS = ["fb2020_endurance", "skidpad", "acceleration", es.small_random_
 SEARCH_CASES = es.cases(SEARCH_TRACKS)
 
 
-def _open_search_bug(c) -> tuple:
-    if c.laps > 1:
-        return (open_bug(1),)
-    if c.track == "fb2020_endurance" and c.vehicle == "ojaswat2020_consistent" and c.overspeed == "penalty":
-        return (open_bug(2),)
-    return ()
-
-
-SEARCH_PARAMS = [pytest.param(c, id=c.label(), marks=_open_search_bug(c)) for c in SEARCH_CASES]
+SEARCH_PARAMS = [pytest.param(c, id=c.label()) for c in SEARCH_CASES]
 
 
 @pytest.mark.slow
