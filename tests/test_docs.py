@@ -1,4 +1,5 @@
-"""The env docstring's example runs as written (doctest), and the README's commands exist."""
+"""The env docstring's example runs as written (doctest); the README is a short manual whose commands
+exist, whose links resolve and whose results are those of docs/results.md, where each is measured."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ def test_readme_commands_exist():
     readme = (ROOT / "README.md").read_text()
     for script in ("scripts/main.sh", "scripts/test.sh"):
         assert f"bash {script}" in readme and (ROOT / script).exists()
+    assert 'bash scripts/test.sh -m "not slow"' in readme  # the documented fast subset
+    assert '"slow:' in (ROOT / "pyproject.toml").read_text()  # ... whose marker is registered
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
     commands = set(build_parser()._subparsers._group_actions[0].choices)
     assert {"qss", "tracks", "vehicles", "train", "evaluate", "compare", "ship"} <= commands
@@ -39,14 +42,13 @@ def test_ci_reruns_the_property_tests_with_fresh_examples():
     assert '"fresh"' in conftest and "derandomize=False" in conftest.replace(" ", "")
 
 
-def test_readme_specialist_rows_are_their_records():
-    """Issue 7 §1.11: the README's specialist table says what each agent's ``record.json`` says
-    (lap, QSS lap, ratio, overspeed steps and largest overspeed; it once said 0.02 m/s where the
-    record says 0.140)."""
+def test_results_specialist_rows_are_their_records():
+    """docs/results.md's specialist table says what each agent's ``record.json`` says (lap, QSS lap,
+    ratio, overspeed steps and largest overspeed)."""
     import json
     import re
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "results.md").read_text()
     row = re.compile(r"^\| `agents/(\w+)` \|.*?\| ([\d.]+) s \(QSS ([\d.]+)\) \| \*\*([\d.]+)\*\* \| "
                      r"(\d+) steps, max ([\d.]+) m/s")
     rows = {m.group(1): m.groups()[1:] for m in map(row.match, readme.splitlines()) if m}
@@ -79,3 +81,76 @@ def test_docs_name_the_training_settings_evaluation_keeps():
         assert differ <= allowed, (agent, differ - allowed)
         kept |= differ
     assert {"action_gain", "overspeed_weight"} <= kept
+
+
+def test_readme_is_a_short_manual():
+    """The README stays a manual (at most 300 lines); results and their history live elsewhere."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 300, len(lines)
+
+
+def _relative_links(text: str) -> list[str]:
+    """The targets of Markdown links and images that are not URLs, without their #anchors."""
+    import re
+
+    targets = re.findall(r"\]\(([^)\s]+)\)", text)
+    return [t.split("#")[0] for t in targets
+            if not re.match(r"[a-z][a-z0-9+.-]*:", t) and t.split("#")[0]]
+
+
+def test_every_relative_link_in_the_manual_points_to_a_file():
+    """Every relative link and image in README.md and docs/*.md names a file in the repository."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    checked = 0
+    for page in pages:
+        for target in _relative_links(page.read_text()):
+            assert (page.parent / target).exists(), f"{page.relative_to(ROOT)}: broken link {target}"
+            checked += 1
+    assert checked >= 10
+
+
+def test_the_manual_cites_no_file_outside_the_repository():
+    """The docs are self-contained: no path into the workspace's shared folder, and the SPEC they
+    cite is docs/model.md."""
+    import re
+
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text()
+        assert not re.search(r"(?<![\w/])shared/", text), page.name
+        assert not re.search(r"\bSPEC\b", text), page.name
+
+
+def test_model_md_has_every_section_the_code_cites():
+    """Every "SPEC §N" or "docs/model.md §N" cited in src/, tests/ or scripts/ is a numbered section
+    of docs/model.md (so the citations can point there)."""
+    import re
+
+    model = (ROOT / "docs" / "model.md").read_text()
+    sections = set(re.findall(r"^#+ (\d+(?:\.\d+)*)\. ", model, flags=re.M))
+    assert {str(n) for n in range(1, 9)} <= sections
+    cited = set()
+    for folder in ("src", "tests", "scripts"):
+        for path in (ROOT / folder).rglob("*.py"):
+            for ref in re.findall(r"(?:SPEC|docs/model\.md) §(\d+(?:\.\d+)*)((?:/§\d+)*)", path.read_text()):
+                cited.add(ref[0])
+                cited.update(re.findall(r"\d+", ref[1]))
+    assert cited and cited <= sections, cited - sections
+
+
+def test_readme_results_are_those_of_results_md():
+    """Every figure in the README's results table is one docs/results.md gives (where each is
+    measured, with its command), so the two cannot drift apart."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    results = (ROOT / "docs" / "results.md").read_text()
+    section = readme.split("## Results", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert len(rows) >= 8
+    for row in rows:
+        figure = row.split(" | ")[1]
+        for number in re.findall(r"\d[\d ]*\.\d+", figure):
+            assert number in results, (number, row)
+        command = row.rstrip(" |").split(" | ")[-1].strip("`")
+        script = re.search(r"scripts/\w+\.py", command)
+        assert script is None or (ROOT / script.group()).exists(), row
