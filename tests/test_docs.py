@@ -89,22 +89,33 @@ def test_readme_is_a_short_manual():
     assert len(lines) <= 300, len(lines)
 
 
-def _relative_links(text: str) -> list[str]:
-    """The targets of Markdown links and images that are not URLs, without their #anchors."""
+def _relative_links(text: str) -> list[tuple[str, str]]:
+    """(path, anchor) of each Markdown link and image that is not a URL; path "" is the page itself."""
     import re
 
     targets = re.findall(r"\]\(([^)\s]+)\)", text)
-    return [t.split("#")[0] for t in targets
-            if not re.match(r"[a-z][a-z0-9+.-]*:", t) and t.split("#")[0]]
+    return [tuple(t.partition("#")[::2]) for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t)]
+
+
+def _heading_anchors(text: str) -> set[str]:
+    """GitHub's anchors of a page's headings: lower case, punctuation dropped, spaces to hyphens."""
+    import re
+
+    headings = re.findall(r"^#+ (.+)$", text, flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in headings}
 
 
 def test_every_relative_link_in_the_manual_points_to_a_file():
-    """Every relative link and image in README.md and docs/*.md names a file in the repository."""
+    """Every relative link and image in README.md and docs/*.md names a file in the repository, and
+    every #anchor one of that page's headings."""
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
     checked = 0
     for page in pages:
-        for target in _relative_links(page.read_text()):
-            assert (page.parent / target).exists(), f"{page.relative_to(ROOT)}: broken link {target}"
+        for path, anchor in _relative_links(page.read_text()):
+            target = page.parent / path if path else page
+            assert target.exists(), f"{page.relative_to(ROOT)}: broken link {path}"
+            if anchor:
+                assert anchor in _heading_anchors(target.read_text()), f"{page.relative_to(ROOT)}: no #{anchor} in {path}"
             checked += 1
     assert checked >= 10
 
