@@ -115,7 +115,8 @@ def test_every_relative_link_in_the_manual_points_to_a_file():
             target = page.parent / path if path else page
             assert target.exists(), f"{page.relative_to(ROOT)}: broken link {path}"
             if anchor:
-                assert anchor in _heading_anchors(target.read_text()), f"{page.relative_to(ROOT)}: no #{anchor} in {path}"
+                anchors = _heading_anchors(target.read_text())
+                assert anchor in anchors, f"{page.relative_to(ROOT)}: no #{anchor} in {path}"
             checked += 1
     assert checked >= 10
 
