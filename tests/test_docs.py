@@ -133,8 +133,8 @@ def test_the_manual_cites_no_file_outside_the_repository():
 
 
 def test_model_md_has_every_section_the_code_cites():
-    """Every "SPEC §N" or "docs/model.md §N" cited in src/, tests/ or scripts/ is a numbered section
-    of docs/model.md (so the citations can point there)."""
+    """Every "SPEC §N" or "docs/model.md §N" cited in src/, tests/ or scripts/ (code and preset files)
+    is a numbered section of docs/model.md (so the citations can point there)."""
     import re
 
     model = (ROOT / "docs" / "model.md").read_text()
@@ -142,7 +142,7 @@ def test_model_md_has_every_section_the_code_cites():
     assert {str(n) for n in range(1, 9)} <= sections
     cited = set()
     for folder in ("src", "tests", "scripts"):
-        for path in (ROOT / folder).rglob("*.py"):
+        for path in (p for p in (ROOT / folder).rglob("*") if p.suffix in {".py", ".yaml", ".yml"}):
             for ref in re.findall(r"(?:SPEC|docs/model\.md) §(\d+(?:\.\d+)*)((?:/§\d+)*)", path.read_text()):
                 cited.add(ref[0])
                 cited.update(re.findall(r"\d+", ref[1]))
