@@ -1,4 +1,5 @@
-"""The env docstring's example runs as written (doctest), and the README's commands exist."""
+"""The env docstring's example runs as written (doctest); the README is a short manual whose commands
+exist, whose links resolve and whose results are those of docs/results.md, where each is measured."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ def test_readme_commands_exist():
     readme = (ROOT / "README.md").read_text()
     for script in ("scripts/main.sh", "scripts/test.sh"):
         assert f"bash {script}" in readme and (ROOT / script).exists()
+    assert 'bash scripts/test.sh -m "not slow"' in readme  # the documented fast subset
+    assert '"slow:' in (ROOT / "pyproject.toml").read_text()  # ... whose marker is registered
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
     commands = set(build_parser()._subparsers._group_actions[0].choices)
     assert {"qss", "tracks", "vehicles", "train", "evaluate", "compare", "ship"} <= commands
@@ -39,14 +42,13 @@ def test_ci_reruns_the_property_tests_with_fresh_examples():
     assert '"fresh"' in conftest and "derandomize=False" in conftest.replace(" ", "")
 
 
-def test_readme_specialist_rows_are_their_records():
-    """Issue 7 §1.11: the README's specialist table says what each agent's ``record.json`` says
-    (lap, QSS lap, ratio, overspeed steps and largest overspeed; it once said 0.02 m/s where the
-    record says 0.140)."""
+def test_results_specialist_rows_are_their_records():
+    """docs/results.md's specialist table says what each agent's ``record.json`` says (lap, QSS lap,
+    ratio, overspeed steps and largest overspeed)."""
     import json
     import re
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "results.md").read_text()
     row = re.compile(r"^\| `agents/(\w+)` \|.*?\| ([\d.]+) s \(QSS ([\d.]+)\) \| \*\*([\d.]+)\*\* \| "
                      r"(\d+) steps, max ([\d.]+) m/s")
     rows = {m.group(1): m.groups()[1:] for m in map(row.match, readme.splitlines()) if m}
@@ -79,3 +81,88 @@ def test_docs_name_the_training_settings_evaluation_keeps():
         assert differ <= allowed, (agent, differ - allowed)
         kept |= differ
     assert {"action_gain", "overspeed_weight"} <= kept
+
+
+def test_readme_is_a_short_manual():
+    """The README stays a manual (at most 300 lines); results and their history live elsewhere."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert len(lines) <= 300, len(lines)
+
+
+def _relative_links(text: str) -> list[tuple[str, str]]:
+    """(path, anchor) of each Markdown link and image that is not a URL; path "" is the page itself."""
+    import re
+
+    targets = re.findall(r"\]\(([^)\s]+)\)", text)
+    return [tuple(t.partition("#")[::2]) for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t)]
+
+
+def _heading_anchors(text: str) -> set[str]:
+    """GitHub's anchors of a page's headings: lower case, punctuation dropped, spaces to hyphens."""
+    import re
+
+    headings = re.findall(r"^#+ (.+)$", text, flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-") for h in headings}
+
+
+def test_every_relative_link_in_the_manual_points_to_a_file():
+    """Every relative link and image in README.md and docs/*.md names a file in the repository, and
+    every #anchor one of that page's headings."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    checked = 0
+    for page in pages:
+        for path, anchor in _relative_links(page.read_text()):
+            target = page.parent / path if path else page
+            assert target.exists(), f"{page.relative_to(ROOT)}: broken link {path}"
+            if anchor:
+                anchors = _heading_anchors(target.read_text())
+                assert anchor in anchors, f"{page.relative_to(ROOT)}: no #{anchor} in {path}"
+            checked += 1
+    assert checked >= 10
+
+
+def test_the_manual_cites_no_file_outside_the_repository():
+    """The docs are self-contained: no path into the workspace's shared folder, and the SPEC they
+    cite is docs/model.md."""
+    import re
+
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text()
+        assert not re.search(r"(?<![\w/])shared/", text), page.name
+        assert not re.search(r"\bSPEC\b", text), page.name
+
+
+def test_model_md_has_every_section_the_code_cites():
+    """Every "SPEC §N" or "docs/model.md §N" cited in src/, tests/ or scripts/ (code and preset files)
+    is a numbered section of docs/model.md (so the citations can point there)."""
+    import re
+
+    model = (ROOT / "docs" / "model.md").read_text()
+    sections = set(re.findall(r"^#+ (\d+(?:\.\d+)*)\. ", model, flags=re.M))
+    assert {str(n) for n in range(1, 9)} <= sections
+    cited = set()
+    for folder in ("src", "tests", "scripts"):
+        for path in (p for p in (ROOT / folder).rglob("*") if p.suffix in {".py", ".yaml", ".yml"}):
+            for ref in re.findall(r"(?:SPEC|docs/model\.md) §(\d+(?:\.\d+)*)((?:/§\d+)*)", path.read_text()):
+                cited.add(ref[0])
+                cited.update(re.findall(r"\d+", ref[1]))
+    assert cited and cited <= sections, cited - sections
+
+
+def test_readme_results_are_those_of_results_md():
+    """Every figure in the README's results table is one docs/results.md gives (where each is
+    measured, with its command), so the two cannot drift apart."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    results = (ROOT / "docs" / "results.md").read_text()
+    section = readme.split("## Results", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert len(rows) >= 8
+    for row in rows:
+        figure = row.split(" | ")[1]
+        for number in re.findall(r"\d[\d ]*\.\d+", figure):
+            assert number in results, (number, row)
+        command = row.rstrip(" |").split(" | ")[-1].strip("`")
+        script = re.search(r"scripts/\w+\.py", command)
+        assert script is None or (ROOT / script.group()).exists(), row
