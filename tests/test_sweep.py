@@ -28,6 +28,9 @@ from fs_lap_env.rl import sweep
 from fs_lap_env.rl.benchmark import iqm
 from fs_lap_env.rl.training import EVAL_FIELDS, load_agent_config
 
+# Every test here that starts a local Ray runs on one test worker (scripts/test.sh: --dist loadgroup).
+pytestmark = pytest.mark.xdist_group("ray")
+
 TINY = """\
 FSLap-v0:
   n_envs: 4
