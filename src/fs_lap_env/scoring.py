@@ -12,6 +12,7 @@ Endurance (D.12.13)::
     score = 250 · (Tmax/Tyour − 1) / (Tmax/Tmin − 1) + 25   if Tyour < Tmax (D.12.13.2.a)
     score = 25                                               if Tyour ≥ Tmax (D.12.13.2.b)
     score = completed laps (1 point per lap)                 if not finished (D.12.13.3)
+    (Tmin is the field's fastest time: a Tyour below a given Tmin scores as Tmin, 275 points)
 
 Efficiency (D.13.5)::
 
@@ -32,6 +33,7 @@ economical point on the front, the best efficiency factor on its own front.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -72,9 +74,13 @@ def co2_kg(*, fuel_l: float | None = None, fuel: str = "petrol", battery_kwh: fl
 
 def endurance_score(t_your_s: float, t_min_s: float, *, finished: bool = True, laps_completed: int = 0,
                     rules: RuleSet = FSAE_2024) -> float:
-    """Endurance points (D.12.13.2–3) for a corrected time Tyour given the field's Tmin [s]."""
+    """Endurance points (D.12.13.2–3) for a corrected time Tyour given the field's Tmin [s].
+
+    Tmin is the field's fastest time, so Tyour ≥ Tmin in the rules: a time below the given Tmin
+    is scored as Tmin (the maximum, 275 points), as the rules would once that car set Tmin."""
     if not finished:
         return rules.points_per_lap_dnf * laps_completed
+    t_your_s = max(t_your_s, t_min_s)
     t_max = rules.tmax_factor * t_min_s
     if t_your_s >= t_max:
         return rules.endurance_base_points
@@ -161,14 +167,60 @@ def points_optimal_budget(
     ef_best = ef_max if ef_max is not None else max(efs)
     ef_floor = efficiency_factor_min(t_min_s=t_min, laps_tmin=laps, co2_min_kg=c_min, laps_co2min=laps,
                                      lap_length_km=lap_length_km, rules=rules)
+    def choice_at(e: float) -> BudgetChoice:
+        t = _interp(e, pts)
+        tt, c = laps * t, laps * co2_of_lap_energy_kg(e)
+        ef = efficiency_factor(tt, c, laps, t_min_s=t_min, laps_tmin=laps, co2_min_kg=c_min, laps_co2min=laps)
+        endu = endurance_score(tt, t_min, rules=rules)
+        eff = efficiency_score(ef, ef_floor, ef_best, rules=rules)
+        return BudgetChoice(e, t, tt, c, endu, eff, endu + eff)
+
     best = None
-    for e, t, tt, c, ef in zip(energies, times, t_total, co2, efs):
+    best_k = 0
+    for k, (e, t, tt, c, ef) in enumerate(zip(energies, times, t_total, co2, efs)):
         endu = endurance_score(tt, t_min, rules=rules)
         eff = efficiency_score(ef, ef_floor, ef_best, rules=rules)
         choice = BudgetChoice(e, t, tt, c, endu, eff, endu + eff)
         if best is None or choice.total_points > best.total_points:
-            best = choice
+            best, best_k = choice, k
+    # the best sample's neighbourhood to the float's resolution (golden sections on each side), so that
+    # the result is the maximum of the interpolated front, not of its samples: it bounds every point
+    for lo, hi in ((energies[max(best_k - 1, 0)], best.lap_energy_kj),
+                   (best.lap_energy_kj, energies[min(best_k + 1, len(energies) - 1)])):
+        if hi > lo:
+            refined = _golden_max(choice_at, lo, hi)
+            if refined.total_points > best.total_points:
+                best = refined
     return best
+
+
+def _golden_max(choice_at: Callable[[float], BudgetChoice], lo: float, hi: float,
+                iterations: int = 80) -> BudgetChoice:
+    """Golden-section search for the largest ``total_points`` on [lo, hi] (the best point seen)."""
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    x1, x2 = b - g * (b - a), a + g * (b - a)
+    c1, c2 = choice_at(x1), choice_at(x2)
+    best = max((choice_at(lo), choice_at(hi), c1, c2), key=lambda c: c.total_points)
+    for _ in range(iterations):
+        if c1.total_points >= c2.total_points:
+            b, x2, c2 = x2, x1, c1
+            x1 = b - g * (b - a)
+            c1 = choice_at(x1)
+        else:
+            a, x1, c1 = x1, x2, c2
+            x2 = a + g * (b - a)
+            c2 = choice_at(x2)
+        for c in (c1, c2):
+            if c.total_points > best.total_points:
+                best = c
+    return best
+
+
+def front_time_s(energy: float, front: Sequence[tuple[float, float]]) -> float:
+    """The time of a (energy, time) front at ``energy``: linear between its points, its leanest
+    point's time below them, its fastest point's above (what ``points_optimal_budget`` reads)."""
+    return _interp(float(energy), sorted((float(e), float(t)) for e, t in front))
 
 
 def _interp(x: float, pts: list[tuple[float, float]]) -> float:

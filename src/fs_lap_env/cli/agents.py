@@ -122,33 +122,69 @@ def load_model(model_path: Path):
                          f"({type(exc).__name__}: {exc})") from None
 
 
+def _refuse_endurance(what: str, env_id: str, kwargs: dict[str, Any], runs_it: str) -> None:
+    """An FSEndurance-v0 agent or config given to a command that drives FSLap-v0 laps: one line."""
+    from fs_lap_env.rl.training import is_endurance
+
+    if is_endurance(env_id):
+        control = kwargs.get("control", "strategy")
+        raise InputError(f"{what} is an FSEndurance-v0 agent ({control} control); evaluate, compare and "
+                         f"benchmark drive FSLap-v0 laps: {runs_it}")
+
+
 def load_agent(agent: str, config: str | None, track: str | None, vehicle: str | None):
-    """(predict-able agent or None for a baseline name, eval env kwargs, label)."""
+    """(predict-able agent or None for a baseline name, eval env kwargs, label).
+
+    ``config`` gives the env settings of a bare model ``.zip`` or a baseline; with an agent folder
+    (whose record holds its settings) it is refused, as is an FSEndurance-v0 agent or config (these
+    commands drive FSLap-v0 laps; ``fs-lap endurance --agent`` runs an endurance agent)."""
     from fs_lap_env.rl.training import load_agent_config
 
     overrides = {k: v for k, v in (("track", track), ("vehicle", vehicle)) if v}
     if agent in BASELINES:
         kwargs = {"track": "fb2020_endurance", "vehicle": "ojaswat2020"}
         if config:
-            kwargs = load_agent_config(config).eval_env_kwargs
-        kwargs.update(overrides)
+            cfg = load_agent_config(config)
+            _refuse_endurance(f"--config {config}", cfg.env_id, cfg.env_kwargs,
+                              "an endurance run is `fs-lap endurance` (with --agent DIR for a shipped agent)")
+            kwargs = cfg.eval_env_kwargs
+        _override(kwargs, overrides)
         return None, kwargs, agent
     path = Path(agent)
     if path.is_dir():
         rec_path, model_path = path / "record.json", path / "model.zip"
         if not model_path.is_file() or not rec_path.is_file():
             raise InputError(f"{path}: not an agent folder (needs model.zip and record.json)")
-        kwargs = dict(read_record(rec_path)["eval_env_kwargs"])
+        record = read_record(rec_path)
+        kwargs = dict(record["eval_env_kwargs"])
+        _refuse_endurance(str(path), str(record.get("env_id", "FSLap-v0")), kwargs,
+                          f"run it with `fs-lap endurance --agent {path}`")
+        if config:
+            raise InputError(f"--config {config}: an agent folder brings its own env settings "
+                             f"({rec_path}); --config is for a bare model .zip (leave it out; --track "
+                             "and --vehicle override the folder's)")
     elif path.suffix == ".zip" and path.is_file():
         if not config:
             raise InputError(f"{path}: a bare model needs --config for its env settings")
         model_path = path
-        kwargs = load_agent_config(config).eval_env_kwargs
+        cfg = load_agent_config(config)
+        _refuse_endurance(f"{path} (with --config {config})", cfg.env_id, cfg.env_kwargs,
+                          "ship it (fs-lap ship) and run it with `fs-lap endurance --agent DIR`")
+        kwargs = cfg.eval_env_kwargs
     else:
         raise InputError(f"agent '{agent}': no such folder or model file (or one of {', '.join(BASELINES)})")
-    kwargs.update(overrides)
+    _override(kwargs, overrides)
     model = load_model(model_path)
     return model, kwargs, path.name if path.is_dir() else path.stem
+
+
+def _override(kwargs: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """``--track`` / ``--vehicle`` into the env settings; a fixed ``--track`` replaces generated
+    tracks, so their ``track_seeds`` / ``track_kind`` go with them."""
+    if "track" in overrides:
+        kwargs.pop("track_seeds", None)
+        kwargs.pop("track_kind", None)
+    kwargs.update(overrides)
 
 
 def drive(agent: str, config: str | None = None, track: str | None = None, vehicle: str | None = None):

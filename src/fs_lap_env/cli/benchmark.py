@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from fs_lap_env.cli.common import CommandRegistry, output_file, write_output
@@ -58,8 +59,13 @@ def cmd_benchmark(args) -> int:
 
     torch.set_num_threads(1)
     results: list[dict[str, Any]] = []
+    if args.config and all(Path(a).is_dir() for a in args.agent):
+        raise InputError(f"--config {args.config}: every --agent is an agent folder with its own env "
+                         "settings; --config is for a bare model .zip or a baseline (leave it out)")
     for agent in args.agent:
-        make, kwargs, label = _driver_factory(agent, args.config, args.vehicle)
+        # --config gives the settings of the bare models and baselines; a folder brings its own
+        config = None if Path(agent).is_dir() else args.config
+        make, kwargs, label = _driver_factory(agent, config, args.vehicle)
 
         def progress(row, label=label):
             if not args.quiet:

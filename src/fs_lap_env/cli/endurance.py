@@ -140,7 +140,7 @@ def _agent_row(agent_dir: str, model: Any, record: dict[str, Any], kwargs: dict[
     run = res["run"]
     e = env.engine
     result = e.result("agent", run["finished"], run["time_s"], run["traction_energy_kj"], run["distance_m"],
-                      dnf_reason=run["dnf_reason"])
+                      dnf_reason=run["dnf_reason"], at_front=True)
     return {"result": result, "trace": res["trace"], "engine": e}
 
 

@@ -110,6 +110,7 @@ def _run(args, json_stream, held: contextlib.ExitStack) -> int:
         manifest = sweep.read_manifest(run_dir)
         sweep.check_resume_matches(manifest, args.config, seeds, args.set, args.steps, run_dir,
                                    benchmark_suite=args.benchmark)
+        sweep.check_manifest_kinds(manifest, run_dir)  # before Ray starts or any trial continues
         held.enter_context(sweep.sweep_lock(run_dir))  # one fs-lap sweep per folder at a time
         ray_init_s = sweep.start_ray(args.address, args.num_cpus)
     else:

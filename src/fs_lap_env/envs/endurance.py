@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fs_lap_env.envs._sb3_base import BatchedSB3VecEnv
-from fs_lap_env.errors import InputError
+from fs_lap_env.errors import EpisodeOrderError, InputError
 from fs_lap_env.models.track import Track
 from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
@@ -36,6 +36,25 @@ def _engine(arguments: dict[str, Any], unknown: dict[str, Any]) -> EnduranceEngi
 def _action_space(engine: EnduranceEngine) -> spaces.Box:
     n = 2 if engine.config.control == "strategy" else 1
     return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+
+
+def batch_actions(actions: Any, engine: EnduranceEngine, num_envs: int, who: str) -> np.ndarray:
+    """The actions of ``num_envs`` cars as an (n, action size) float array, or one line naming the
+    expected shape: strategy control takes exactly (n, 2); pedal control (n, 1) or (n,)."""
+    strategy = engine.config.control == "strategy"
+    width = 2 if strategy else 1
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{who} actions: expected numbers of shape ({num_envs}, {width}), "
+                         f"got {actions!r}") from None
+    allowed = [(num_envs, width)] if strategy else [(num_envs, 1), (num_envs,)]
+    if a.shape not in allowed:
+        shapes = " or ".join(str(s) for s in allowed)
+        what = "a lift point and a throttle cap per car" if strategy else "one pedal value per car"
+        raise InputError(f"{who} actions: expected shape {shapes} ({what}, control {engine.config.control!r}), "
+                         f"got {a.shape}")
+    return a.reshape(num_envs, width)
 
 
 class FSEnduranceEnv(gym.Env):
@@ -119,7 +138,11 @@ class FSEnduranceEnv(gym.Env):
     D.13.5 efficiency, ``fs_lap_env.scoring``; a DNF scores one point per completed lap and no
     efficiency points), with the field set to this car's own: Tmin its flat-out time, CO₂min its
     leanest run on the front, EF_max the best on its front (``EnduranceEngine.field``). The
-    optimum's return is ``EnduranceEngine.points_optimal().total_points``.
+    optimum's return is ``EnduranceEngine.points_optimal().total_points``, and it bounds every
+    run's: the points take the run's time as no faster than the front at the energy it spent
+    (``EnduranceEngine.front_time_s``; a run faster than that gains by the time step's error, e.g.
+    at dt 0.1 s with one sub-step), and the scores are clipped where the rules clip them (at most
+    275 endurance points, 100 efficiency points). ``info["run"]["time_s"]`` is the run's own time.
 
     ## Starting State
 
@@ -133,7 +156,9 @@ class FSEnduranceEnv(gym.Env):
     coasting to a standstill). Truncation: the scored clock passes ``time_limit_factor`` × the
     flat-out time. The final ``info["run"]`` has ``finished``, ``dnf_reason``, ``time_s``,
     ``traction_energy_kj``, ``fuel_l`` or ``battery_kwh``, ``laps_completed`` and the
-    reward parts' sums (and the points with ``reward="points"``).
+    reward parts' sums (and the points with ``reward="points"``). ``step`` after the run ended, or
+    before the first ``reset``, raises ``fs_lap_env.errors.EpisodeOrderError`` (an ``InputError``
+    and Gymnasium's ``ResetNeeded``) and changes nothing: call ``reset()``, as for FSLap.
 
     **The invariant**: no policy beats the energy-optimal run at the same energy beyond the
     time-step error (``tests/test_endurance.py`` searches strategies and pedal sequences).
@@ -177,7 +202,8 @@ class FSEnduranceEnv(gym.Env):
 
     ``gymnasium.make_vec("FSEndurance-v0", num_envs=n, vectorization_mode="vector_entry_point")``
     gives ``FSEnduranceVectorEnv``; ``FSEnduranceSB3VecEnv`` serves Stable-Baselines3. All step
-    every car with the same compiled kernels.
+    every car with the same compiled kernels. Their actions are (n, 2) for strategy control, (n, 1)
+    or (n,) for pedal control; another shape is an ``InputError`` naming the expected one.
 
     ## Version History
 
@@ -220,6 +246,8 @@ class FSEnduranceEnv(gym.Env):
         self.action_space = _action_space(self.engine)
         self.render_mode = None
         self._trace: dict[str, list[float]] = {}
+        self._started = False  # a reset() has begun an episode
+        self._needs_reset = True  # no episode running: before the first reset, or after the run ended
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -228,9 +256,15 @@ class FSEnduranceEnv(gym.Env):
         b = self._batch
         b.reset_cars(np.array([0]))
         self._trace = {"s_m": [0.0], "v_m_s": [0.0], "t_s": [0.0], "energy_kj": [0.0], "lift_m": []}
+        self._started = True
+        self._needs_reset = False
         return b.obs[0].copy(), self._info(done=False)
 
     def step(self, action):
+        if self._needs_reset:
+            raise EpisodeOrderError(
+                "FSEndurance step: call reset() first (" + ("the run has ended: terminated or truncated"
+                                                            if self._started else "no episode started yet") + ")")
         b = self._batch
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != self.action_space.shape:
@@ -246,6 +280,7 @@ class FSEnduranceEnv(gym.Env):
         if b.strategy:
             tr["lift_m"].append(float(b.last_lift_m[0]))
         terminated, truncated = bool(b.terminated[0]), bool(b.truncated[0])
+        self._needs_reset = terminated or truncated
         info = self._info(terminated or truncated)
         return b.obs[0].copy(), float(b.rewards[0]), terminated, truncated, info
 
@@ -269,6 +304,8 @@ class FSEnduranceEnv(gym.Env):
     def trace(self) -> dict[str, np.ndarray]:
         """This episode so far, per step: distance [m], speed, scored time, energy [kJ] (and the
         strategy's lift points [m])."""
+        if not self._started:
+            raise EpisodeOrderError("FSEndurance trace: call reset() first (no episode started yet)")
         return {k: np.asarray(v) for k, v in self._trace.items()}
 
     def reference_action(self) -> np.ndarray:
@@ -339,11 +376,12 @@ class FSEnduranceVectorEnv(VectorEnv):
 
     def step(self, actions):
         b = self._batch
+        a = batch_actions(actions, self.engine, self.num_envs, "FSEnduranceVectorEnv")  # before any change
         active = np.ones(self.num_envs, dtype=np.bool_)
         if self._prev_done is not None:  # next-step autoreset: these cars ended last step
             b.reset_cars(np.flatnonzero(self._prev_done))
             active = ~self._prev_done
-        b.step(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), active)
+        b.step(a, active)
         obs, rewards = b.obs.copy(), b.rewards.copy()
         terminated, truncated = b.terminated & active, b.truncated & active
         done = terminated | truncated
@@ -404,7 +442,7 @@ class FSEnduranceSB3VecEnv(BatchedSB3VecEnv):
 
     def step_wait(self):
         b = self._batch
-        b.step(np.asarray(self._actions, dtype=np.float64).reshape(self.num_envs, -1))
+        b.step(batch_actions(self._actions, self.engine, self.num_envs, "FSEnduranceSB3VecEnv"))
         rewards = b.rewards.astype(np.float32)
         dones = b.terminated | b.truncated
         infos: list[dict] = [{} for _ in range(self.num_envs)]

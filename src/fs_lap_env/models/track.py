@@ -224,14 +224,19 @@ def track_from_segments(
     name: str,
     segments: list[dict] | list[SegmentSpec],
     closed: bool = True,
-    default_start: StartMode = "flying",
+    default_start: StartMode | None = None,
     source: str = "",
     description: str = "",
     origin: str = "",
 ) -> Track:
-    """Build a track from straights and arcs (dicts as in the file format, or SegmentSpec)."""
+    """Build a track from straights and arcs (dicts as in the file format, or SegmentSpec).
+
+    ``default_start`` None: a flying lap on a closed track, a standing start on an open run (as a
+    track file's header); a flying start on an open run is refused (it has no lap to fly into).
+    """
     specs: list[SegmentSpec] = []
     where = origin or name
+    default_start = _default_start(where, closed, default_start)
     if not isinstance(segments, (list, tuple)) or not segments:
         raise InputError(f"{where}: field 'segments': expected a non-empty list of segments")
     for i, raw in enumerate(segments, start=1):
@@ -293,6 +298,20 @@ def track_from_segments(
         directions_known=directions_known,
         origin=origin,
     )
+
+
+def _default_start(where: str, closed: bool, default_start: StartMode | None) -> StartMode:
+    """A track's start mode: the given one, else flying (closed) or standing (open); an open run
+    with a flying start is a one-line ``InputError``."""
+    if default_start is None:
+        return "flying" if closed else "standing"
+    if default_start not in ("flying", "standing"):
+        raise InputError(f"{where}: default_start {default_start!r} is not allowed ('flying', 'standing' "
+                         "or None)")
+    if default_start == "flying" and not closed:
+        raise InputError(f"{where}: default_start 'flying' needs a closed track (closed=False is an open "
+                         "run: it starts standing)")
+    return default_start
 
 
 def _read_mapping(path: Path) -> dict:

@@ -77,7 +77,7 @@ def endurance_record(env: FSEnduranceEnv, model: Any) -> dict[str, Any]:
     run = res["run"]
     e = env.engine
     agent = e.result("agent", run["finished"], run["time_s"], run["traction_energy_kj"], run["distance_m"],
-                     dnf_reason=run["dnf_reason"])
+                     dnf_reason=run["dnf_reason"], at_front=True)
     ref = e.energy_optimal()
     ref_at_own = e.energy_optimal(min(run["traction_energy_kj"], e.budget_kj)) if run["finished"] else None
     best = e.points_optimal()

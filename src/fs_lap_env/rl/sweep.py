@@ -255,12 +255,67 @@ def expand_grid(config_path: str | Path, set_items: Sequence[str]) -> list[dict[
             probe = Path(scratch) / config_path.name
             probe.write_text(yaml.safe_dump(new_raw, sort_keys=False))
             try:
-                load_agent_config(probe)
+                checked = load_agent_config(probe)
             except InputError as exc:
                 message = str(exc).replace(str(probe), "").lstrip(": ")
                 raise InputError(f"--set {override_label(named)}: {message}") from None
-        grid.append({"overrides": named, "raw": new_raw})
+        grid.append({"overrides": named, "raw": new_raw, "config": checked})
     return grid
+
+
+def check_trial_kinds(grid: Sequence[dict[str, Any]], config_path: str | Path,
+                      benchmark_suite: str | None) -> None:
+    """Before any trial starts: every configuration's env, its benchmark and its starting model
+    are of one kind. The benchmark suites drive FSLap-v0 laps (an FSEndurance-v0 config is scored
+    against its energy-optimal run instead), and an ``init_model`` must fit the config's env (its
+    observation and action shapes). A mismatch is one ``InputError`` line."""
+    from fs_lap_env.rl.training import is_endurance
+
+    envs: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {}
+    for point in grid:
+        cfg = point["config"]
+        where = f"{config_path}" + (f" with --set {override_label(point['overrides'])}"
+                                    if point["overrides"] else "")
+        if benchmark_suite is not None and is_endurance(cfg.env_id):
+            control = cfg.env_kwargs.get("control", "strategy")
+            raise InputError(f"--benchmark {benchmark_suite}: the benchmark suites drive FSLap-v0 laps, and "
+                             f"{where} trains FSEndurance-v0 ({control} control; its trials are scored "
+                             "against the energy-optimal run): leave --benchmark out")
+        if cfg.init_model:
+            key = json.dumps([cfg.env_id, cfg.env_kwargs], sort_keys=True, default=str)
+            if key not in envs:
+                envs[key] = _env_shapes(cfg.env_id, cfg.env_kwargs)
+            model = _model_shapes(Path(cfg.init_model))
+            if model != envs[key]:
+                raise InputError(f"{where}: init_model {cfg.init_model} does not fit this config's "
+                                 f"{cfg.env_id.removeprefix('fs_lap_env:')} (model observation / action shapes "
+                                 f"{model[0]} / {model[1]}, the env's {envs[key][0]} / {envs[key][1]})")
+
+
+def _env_shapes(env_id: str, env_kwargs: dict[str, Any]) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(observation shape, action shape) of one car of the config's env."""
+    from fs_lap_env.rl.training import is_endurance
+
+    if is_endurance(env_id):
+        from fs_lap_env.envs.endurance import FSEnduranceEnv as env_class
+    else:
+        from fs_lap_env.envs.lap import FSLapEnv as env_class
+    env = env_class(**env_kwargs)
+    return tuple(env.observation_space.shape), tuple(env.action_space.shape)
+
+
+def _model_shapes(path: Path) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """(observation shape, action shape) a saved SB3 model was trained on, read from its ``data``."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+        spaces = [data[name]["_shape"] for name in ("observation_space", "action_space")]
+        return tuple(tuple(int(n) for n in json.loads(sp)) for sp in spaces)  # type: ignore[return-value]
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile):
+        raise InputError(f"init_model {path}: not a saved SB3 model (no observation / action spaces in "
+                         "its data)") from None
 
 
 # ---------------------------------------------------------------- the sweep's folder
@@ -306,6 +361,7 @@ def plan_sweep(config_path: str | Path, seeds: Sequence[int], set_items: Sequenc
     grid = expand_grid(config_path, set_items)
     if len(grid) * len(seeds) > MAX_TRIALS:
         raise InputError(f"the sweep asks for {len(grid) * len(seeds)} trials (at most {MAX_TRIALS})")
+    check_trial_kinds(grid, config_path, benchmark_suite)
     configurations = []
     texts = {}
     for k, point in enumerate(grid):
@@ -407,6 +463,23 @@ def check_resume_matches(manifest: dict[str, Any], config: str | None, seeds: Se
             raise InputError(f"--resume: {flag} {value} differs from the sweep in {run_dir} "
                              f"(resume continues the sweep as it was started; start a new one in "
                              f"another --run-dir)")
+
+
+def check_manifest_kinds(manifest: dict[str, Any], run_dir: str | Path) -> None:
+    """On ``--resume``: the benchmark of a sweep already planned fits its configurations' env
+    (``check_trial_kinds``; the starting models were checked when it was planned)."""
+    from fs_lap_env.rl.training import is_endurance
+
+    suite = manifest.get("benchmark_suite")
+    if suite is None:
+        return
+    for c in manifest["configurations"]:
+        raw = yaml.safe_load(Path(config_file(c, run_dir)).read_text()) or {}
+        env_ids = [k for k in raw if k != "fs_lap_env"]
+        if any(is_endurance(str(k)) for k in env_ids):
+            raise InputError(f"--resume: the sweep in {run_dir} benchmarks on {suite}, which drives FSLap-v0 "
+                             f"laps, and its configuration {c.get('index', '?')} trains FSEndurance-v0: start "
+                             "a new sweep without --benchmark")
 
 
 def config_file(configuration: dict[str, Any], run_dir: str | Path) -> str:

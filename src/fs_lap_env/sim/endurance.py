@@ -41,7 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from fs_lap_env import scoring
 from fs_lap_env.errors import InputError
-from fs_lap_env.models.energy import J_PER_KJ, profile_traction_energy_j
+from fs_lap_env.models.energy import J_PER_KJ
 from fs_lap_env.models.track import Section, Track, load_track
 from fs_lap_env.models.vehicle import VehicleParams, load_vehicle
 from fs_lap_env.sim import layout as lay
@@ -54,7 +54,13 @@ from fs_lap_env.sim.controllers import (
     drive_strategy,
 )
 from fs_lap_env.sim.engine import DEFAULT_PREVIEW_M, LapConfig, LapEngine, as_actions
-from fs_lap_env.solvers.energy import EnergyOptimalResult, pareto_front, solve_energy_optimal
+from fs_lap_env.solvers.energy import (
+    EnergyOptimalResult,
+    pareto_front,
+    qss_energy_kj,
+    qss_interval_energy_j,
+    solve_energy_optimal,
+)
 from fs_lap_env.solvers.qss_grid import QSSResult, solve_qss
 
 #: FSAE D.12.1.1 (2024): "The Endurance is a single heat of approximately 22 km".
@@ -409,12 +415,25 @@ class EnduranceEngine:
             res = []
             for n, e_i in zip(self.stint_laps, self.stint_energy_kj):
                 if n not in out:
-                    out[n] = solve_energy_optimal(self._stint_tracks[n], self.vehicle,
-                                                  b * e_i / self.flat_energy_kj, start="standing",
-                                                  resolution_m=self.config.qss_resolution_m)
+                    try:
+                        out[n] = solve_energy_optimal(self._stint_tracks[n], self.vehicle,
+                                                      b * e_i / self.flat_energy_kj, start="standing",
+                                                      resolution_m=self.config.qss_resolution_m)
+                    except InputError:  # the stint's share refused: say it of the run the user asked for
+                        raise InputError(self._refusal(b)) from None
                 res.append(out[n])
             self._reference_profiles[b] = res
         return self._reference_profiles[b]
+
+    def _refusal(self, budget_kj: float) -> str:
+        """Why a budget cannot complete the run, in the run's terms (laps, track, the budget given)."""
+        src = self.source_of(budget_kj)
+        given = (f" ({src['fuel_l']:.4g} l)" if self.config.fuel_l is not None else
+                 f" ({src['battery_kwh']:.4g} kWh)" if self.config.battery_kwh is not None else "")
+        change = " with the driver change" if self.change_m is not None else ""
+        return (f"budget {budget_kj:.1f} kJ{given} = {budget_kj / self.flat_energy_kj:.2%} of flat out "
+                f"({self.flat_energy_kj:.1f} kJ) is below the least energy that completes the {self.laps} "
+                f"laps of {self.base_track.name}{change} with {self.vehicle.name}")
 
     def energy_optimal_actions(self, budget_kj: float | None = None) -> np.ndarray:
         """The energy-optimal lift points as strategy actions (n_decisions, 2): the lift fraction
@@ -447,7 +466,8 @@ class EnduranceEngine:
     @cached_property
     def front(self) -> list[tuple[float, float]]:
         """The run's time–energy front: (traction energy [kJ], time [s]) at 11 budgets from 50 % to
-        100 % of flat out, the stints at the same fraction of their own flat-out energy."""
+        100 % of flat out, the stints at the same fraction of their own flat-out energy (from higher
+        where 50 % cannot complete a stint: ``solvers.energy.pareto_front`` on a small circle)."""
         per_stint = {n: pareto_front(self._stint_tracks[n], self.vehicle, 11, start="standing",
                                      resolution_m=self.config.qss_resolution_m) for n in set(self.stint_laps)}
         pts = []
@@ -494,29 +514,36 @@ class EnduranceEngine:
                                              t_min_s=f["t_min_s"], co2_min_kg=f["co2_min_kg"],
                                              ef_max=f["ef_max"])
 
+    def front_time_s(self, traction_energy_kj: float) -> float:
+        """The front's run time at a traction energy [s]: ``front`` interpolated linearly (the
+        front ``points_optimal`` maximises over), its leanest point's time below it and the flat-out
+        time above it."""
+        return scoring.front_time_s(traction_energy_kj, self.front)
+
     def result(self, strategy: str, finished: bool, time_s: float, energy_kj: float, distance_m: float,
-               dnf_reason: str | None = None, with_points: bool = True) -> RunResult:
+               dnf_reason: str | None = None, with_points: bool = True, at_front: bool = False) -> RunResult:
+        """A run scored. ``at_front``: an env run, whose points take its time as no faster than the
+        front at its energy (``front_time_s``; a faster run is the time step's error, not physics),
+        so that no run scores above ``points_optimal()``; ``time_s`` stays the run's own."""
         laps_done = self.laps if finished else int(math.floor(distance_m / self.lap_length_m + 1e-9))
         src = self.source_of(energy_kj)
-        pts = self.points(time_s, energy_kj, finished, laps_done) if with_points else (None, None, None)
+        scored_s = max(time_s, self.front_time_s(energy_kj)) if (at_front and finished and with_points) \
+            else time_s
+        pts = self.points(scored_s, energy_kj, finished, laps_done) if with_points else (None, None, None)
         return RunResult(strategy, finished, float(time_s), float(energy_kj), float(distance_m), laps_done,
                          dnf_reason, src.get("fuel_l"), src.get("battery_kwh"), *pts)
 
 
 def _cumulative_energy_j(q: QSSResult) -> np.ndarray:
-    """Traction energy the flat-out (QSS) profile has used by each grid node [J]."""
-    from fs_lap_env.models.energy import resistance_coefficients
-    from fs_lap_env.models.vehicle import P_MASS
-
-    w = q.v_m_s**2
-    ds = np.diff(q.s_m)
-    k, c0 = resistance_coefficients(q.vehicle.packed)
-    f = 0.5 * q.vehicle.packed[P_MASS] * np.diff(w) + (k * 0.5 * (w[1:] + w[:-1]) + c0) * ds
-    return np.concatenate(([0.0], np.cumsum(np.maximum(f, 0.0))))
+    """Traction energy the flat-out (QSS) profile has used by each grid node [J] (the energy
+    solver's definition, ``solvers.energy.qss_interval_energy_j``)."""
+    return np.concatenate(([0.0], np.cumsum(qss_interval_energy_j(q))))
 
 
 def _profile_energy_kj(q: QSSResult) -> float:
-    return float(profile_traction_energy_j(q.v_m_s**2, np.diff(q.s_m), q.vehicle.packed)) / J_PER_KJ
+    """The flat-out (QSS) energy of a stint [kJ]: the energy solver's ``qss_energy_kj``, so that a
+    budget of 100 % is exactly the energy-optimal solver's flat-out lap."""
+    return qss_energy_kj(q)
 
 
 #: The named reward parts (reward="time"), in seconds; the reward is their sum.
@@ -613,6 +640,10 @@ class EnduranceBatch:
             st = e.lap.start_state(self._template_rng, {"s_m": 0.0, "v_m_s": 0.0})
             st[lay.ST_FINISH] = e.change_m if e.change_m is not None else e.total_m
             st[lay.ST_FINISH_LIMIT] = math.inf
+            # truncation at time_limit_factor × the flat-out run's scored time (both stints, standing
+            # restart after the change), the limit strategy control has too; the lap engine's own
+            # limit is that factor × the unrolled run's QSS time without the change
+            st[lay.ST_TIME_LIMIT] = e.time_limit_s
             self.states[i] = st
             self.reason[i] = None
         self.outs[idx] = 0.0
@@ -754,7 +785,8 @@ class EnduranceBatch:
         st = self.states[i]
         finished = self.reason[i] is None and st[lay.ST_TRAV] >= e.total_m - 1e-6
         return e.result("agent", bool(finished), float(st[lay.ST_T]), float(st[lay.ST_ENERGY]) / J_PER_KJ,
-                        float(st[lay.ST_TRAV]), dnf_reason=self.reason[i], with_points=with_points)
+                        float(st[lay.ST_TRAV]), dnf_reason=self.reason[i], with_points=with_points,
+                        at_front=True)
 
     def summary(self, i: int, with_points: bool | None = None) -> dict[str, Any]:
         """Car i's run: ``RunResult`` fields, ``is_success`` and the reward parts' sums [s]."""

@@ -195,6 +195,13 @@ class LapConfig(BaseModel):
         if not (0 <= lo_seed < hi_seed <= TRACK_SEED_MAX):
             raise ValueError(f"FSLap argument 'track_seeds': {self.track_seeds!r} is not allowed "
                              f"({ALLOWED['track_seeds']})")
+        if self.track != GENERATED:  # the generator's settings on a fixed track or pool would do nothing
+            ignored = [name for name in ("track_seeds", "track_kind")
+                       if getattr(self, name) != type(self).model_fields[name].default]
+            if ignored:
+                raise ValueError(f"FSLap argument{'s' if len(ignored) > 1 else ''} "
+                                 f"{', '.join(repr(n) for n in ignored)}: only for track='generated' "
+                                 "(this track is fixed: leave them out)")
         if isinstance(self.track, tuple):
             if not 1 <= len(self.track) <= POOL_MAX:
                 raise ValueError(f"FSLap argument 'track': a pool of {len(self.track)} tracks is not allowed "

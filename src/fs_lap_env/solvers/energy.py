@@ -640,13 +640,14 @@ def _interval_curves(qss: QSSResult) -> tuple[np.ndarray, ...]:
     return (qss.v_forward_m_s**2, brake, fwd_end, brake_start, t_fwd, t_brake, cap2, qss.kappa)
 
 
-def qss_energy_kj(qss: QSSResult) -> float:
-    """Traction energy of a QSS lap [kJ]: the 100 % budget of that track and car (SPEC §8).
+def qss_interval_energy_j(qss: QSSResult) -> np.ndarray:
+    """Traction energy of each grid interval of a QSS lap [J] (``qss_energy_kj``'s terms, read-only).
 
     Integrated over each interval's profile min(cap, F, B) as the QSS times it (throttle curve up to
     the braking onset, the cap held at R(cap²) per metre, braking free), the λ = 0 end of the
-    energy-optimal laps."""
-    cached = getattr(qss, "_traction_energy_kj", None)
+    energy-optimal laps: the one definition of a flat-out lap's energy, which the endurance engine
+    (its flat-out run, budgets and observations) uses too."""
+    cached = getattr(qss, "_interval_energy_j", None)
     if cached is not None:
         return cached
     fwd, brake, fwd_end, brake_start, t_fwd, t_brake, cap2, kappa = _interval_curves(qss)
@@ -655,7 +656,18 @@ def qss_energy_kj(qss: QSSResult) -> float:
     every = np.full(n, np.nan)
     _base_profile(math.inf, qss.s_m, fwd, fwd_end, np.where(np.isfinite(brake), brake, np.inf), brake_start,
                   t_fwd, t_brake, cap2, kappa, qss.vehicle.packed, dt, de, onset, every, dt, de, onset)
-    out = float(np.sum(de)) / J_PER_KJ
+    de.flags.writeable = False
+    qss._interval_energy_j = de
+    return de
+
+
+def qss_energy_kj(qss: QSSResult) -> float:
+    """Traction energy of a QSS lap [kJ]: the 100 % budget of that track and car (SPEC §8), the sum
+    of ``qss_interval_energy_j``."""
+    cached = getattr(qss, "_traction_energy_kj", None)
+    if cached is not None:
+        return cached
+    out = float(np.sum(qss_interval_energy_j(qss))) / J_PER_KJ
     qss._traction_energy_kj = out
     return out
 
@@ -967,7 +979,12 @@ def pareto_front(
     min_fraction: float = 0.5,
 ) -> list[ParetoPoint]:
     """The time–energy Pareto front: n energy-optimal laps at budgets evenly spaced from
-    ``min_fraction`` to 100 % of the flat-out lap's traction energy (ascending energy)."""
+    ``min_fraction`` to 100 % of the flat-out lap's traction energy (ascending energy).
+
+    No lap completes on less than the rolling-resistance floor E_roll = c₀ · L (approached only
+    at a crawl). Where ``min_fraction`` of flat out lies below ``FRONT_FLOOR_MARGIN`` × E_roll (a
+    small circle: skidpad, where the flat-out lap is mostly rolling resistance), the front starts
+    ``min_fraction`` of the way from E_roll to flat out instead, so that every point solves."""
     if not (isinstance(n, (int, np.integer)) and n >= 2):
         raise InputError(f"pareto_front needs n ≥ 2 points, got {n}")
     if not (0.0 < min_fraction < 1.0):
@@ -976,7 +993,29 @@ def pareto_front(
     prob = _problem(track, vehicle, start, resolution_m)
     e_qss = qss_energy_kj(prob.qss)
     out = []
-    for f in np.linspace(min_fraction, 1.0, int(n)):
+    for f in np.linspace(front_low_fraction(prob.qss, min_fraction), 1.0, int(n)):
         r = _solve_on(prob, float(f) * e_qss)
         out.append(ParetoPoint(float(f), r.traction_energy_kj, r.lap_time_s, r.multiplier_s_per_kj))
     return out
+
+
+#: ``pareto_front`` starts above the rolling-resistance floor by at least this factor.
+FRONT_FLOOR_MARGIN = 1.05
+
+
+def rolling_floor_kj(qss: QSSResult) -> float:
+    """E_roll = c₀ · L [kJ]: the rolling resistance over the lap, a lower bound of the traction
+    energy of any lap that completes it (every other term, drag and acceleration, needs more)."""
+    _, c0 = resistance_coefficients(qss.vehicle.packed)
+    return float(c0 * qss.track.length_m) / J_PER_KJ
+
+
+def front_low_fraction(qss: QSSResult, min_fraction: float) -> float:
+    """The lowest budget of ``pareto_front`` as a fraction of flat out: ``min_fraction``, or, where
+    that is below ``FRONT_FLOOR_MARGIN`` × the rolling-resistance floor, ``min_fraction`` of the
+    way from that floor to flat out."""
+    e_qss = qss_energy_kj(qss)
+    e_roll = rolling_floor_kj(qss)
+    if min_fraction * e_qss >= FRONT_FLOOR_MARGIN * e_roll:
+        return float(min_fraction)
+    return float((e_roll + min_fraction * (e_qss - e_roll)) / e_qss)
