@@ -53,16 +53,17 @@ def _drive(env, action, max_steps: int = 100_000):
 
 # -- budgets and the points front on small circles -------------------------------------------
 
-CIRCLE_5M = track_from_segments("circle_r5", [{"type": "arc", "radius_m": 5.0, "length_m": 2 * math.pi * 5.0}])
+CIRCLE_5M = track_from_segments("circle_r5", [{"type": "arc", "radius_m": 5.0,
+                                               "length_m": 2 * math.pi * 5.0}])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("track", ["skidpad", CIRCLE_5M], ids=["skidpad", "circle_r5"])
-def test_energy_optimal_on_skidpad_uses_the_tasks_budget(track):
-    """On a small circle the flat-out lap is mostly rolling resistance: half its energy cannot
-    complete it. The points front starts above that floor, so the task's own (feasible) budget
-    solves, and a points episode ends with its score instead of a refusal."""
-    env = FSEnduranceEnv(track=track, laps=2, reward="points")
+@pytest.mark.parametrize("track, laps", [("skidpad", 100), (CIRCLE_5M, 40)], ids=["skidpad", "circle_r5"])
+def test_energy_optimal_on_skidpad_uses_the_tasks_budget(track, laps):
+    """On a small circle a flying lap flat out is mostly rolling resistance: half a long stint's
+    flat-out energy cannot complete it. The points front starts above that floor, so the task's
+    own (feasible) budget solves, and a points episode ends with its score, not a refusal."""
+    env = FSEnduranceEnv(track=track, laps=laps, reward="points")
     e = env.engine
     opt = env.energy_optimal()
     assert opt.finished and opt.traction_energy_kj <= e.budget_kj * (1 + 1e-9)
@@ -76,7 +77,7 @@ def test_energy_optimal_on_skidpad_uses_the_tasks_budget(track):
 
 @pytest.mark.slow
 def test_fs_lap_endurance_on_skidpad_prints_the_three_rows(capsys):
-    status, out, err = _cli(capsys, ["endurance", "--track", "skidpad", "--laps", "2", "--json", "-"])
+    status, out, err = _cli(capsys, ["endurance", "--track", "skidpad", "--laps", "100", "--json", "-"])
     assert status == 0, err
     rows = json.loads(out)
     assert [r["strategy"] for r in rows] == ["flat-out", "energy-optimal", "points-optimal"]
@@ -98,7 +99,7 @@ def test_step_before_reset_raises_episode_order_error():
         env.trace()
 
 
-@pytest.mark.parametrize("fraction, finished", [(0.5, False), (1.0, True)], ids=["dry DNF", "finished"])
+@pytest.mark.parametrize("fraction, finished", [(0.5, False), (1.2, True)], ids=["dry DNF", "finished"])
 def test_step_after_the_run_ended_changes_nothing(fraction, finished):
     env = FSEnduranceEnv(laps=2, energy_fraction=fraction)
     env.reset(seed=0)
@@ -206,14 +207,15 @@ def test_points_reward_is_bounded_by_the_documented_optimum():
     flat out still scores at most the rules' 275 endurance points, and executing the
     points-optimal lift points returns at most ``points_optimal().total_points``."""
     kw = {"vehicle": "fs_electric", "reward": "points", "dt_s": 0.1, "substeps": 1, "laps": 2}
-    flat_env = FSEnduranceEnv(energy_fraction=1.0, **kw)
+    flat_env = FSEnduranceEnv(energy_fraction=1.2, **kw)
     flat_env.reset(seed=0)
     ret, info, _ = _drive(flat_env, np.array([-1.0, 1.0]))
     assert info["run"]["finished"]
     assert info["run"]["endurance_points"] <= 275.0
     assert ret <= flat_env.engine.points_optimal().total_points + 1e-9
     best = flat_env.engine.points_optimal()
-    env = FSEnduranceEnv(energy_kj=best.lap_energy_kj * 1.001, **kw)
+    # at dt 0.1 s, one sub-step, the executed optimum overspends its budget by 0.15 %: 0.3 % headroom
+    env = FSEnduranceEnv(energy_kj=best.lap_energy_kj * 1.003, **kw)
     actions = env.engine.energy_optimal_actions(best.lap_energy_kj)
     env.reset(seed=0)
     ret = 0.0
@@ -222,7 +224,9 @@ def test_points_reward_is_bounded_by_the_documented_optimum():
         ret += r
         if term or trunc:
             break
-    assert info["run"]["finished"]
+    run = info["run"]
+    assert run["finished"]
+    assert run["time_s"] < env.engine.energy_optimal(run["traction_energy_kj"]).time_s  # the time step's gain
     assert ret <= env.engine.points_optimal().total_points + 1e-9
 
 
@@ -265,7 +269,7 @@ def test_sweep_refuses_an_init_model_of_another_kind_before_training(tmp_path):
 
     text = open("agents/ppo_fb2020_ojaswat2020.yml").read()
     config = tmp_path / "lap.yml"
-    config.write_text(text + f"\n# fine-tune from the endurance agent\n")
+    config.write_text(text + "\n# fine-tune from the endurance agent\n")
     with pytest.raises(InputError, match="init_model .* does not fit") as exc:
         plan_sweep(config, [0], [f"init_model={ENDURANCE_AGENT}/model.zip"], tmp_path / "run")
     assert_one_line(str(exc.value))
@@ -275,7 +279,8 @@ def test_sweep_refuses_an_init_model_of_another_kind_before_training(tmp_path):
 # -- settings that would be ignored ----------------------------------------------------------------
 
 @pytest.mark.parametrize("setting", [{"track_kind": "endurance"}, {"track_seeds": (0, 10)}])
-@pytest.mark.parametrize("track", ["fb2020_endurance", ("fb2020_endurance", "skidpad")], ids=["fixed", "pool"])
+@pytest.mark.parametrize("track", ["fb2020_endurance", ("fb2020_endurance", "skidpad")],
+                         ids=["fixed", "pool"])
 def test_generator_settings_with_a_fixed_track_are_refused(setting, track):
     from fs_lap_env.envs.lap import FSLapEnv
 

@@ -52,8 +52,8 @@ def batch_actions(actions: Any, engine: EnduranceEngine, num_envs: int, who: str
     if a.shape not in allowed:
         shapes = " or ".join(str(s) for s in allowed)
         what = "a lift point and a throttle cap per car" if strategy else "one pedal value per car"
-        raise InputError(f"{who} actions: expected shape {shapes} ({what}, control {engine.config.control!r}), "
-                         f"got {a.shape}")
+        raise InputError(f"{who} actions: expected shape {shapes} ({what}, control "
+                         f"{engine.config.control!r}), got {a.shape}")
     return a.reshape(num_envs, width)
 
 
@@ -262,9 +262,8 @@ class FSEnduranceEnv(gym.Env):
 
     def step(self, action):
         if self._needs_reset:
-            raise EpisodeOrderError(
-                "FSEndurance step: call reset() first (" + ("the run has ended: terminated or truncated"
-                                                            if self._started else "no episode started yet") + ")")
+            why = "the run has ended: terminated or truncated" if self._started else "no episode started yet"
+            raise EpisodeOrderError(f"FSEndurance step: call reset() first ({why})")
         b = self._batch
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != self.action_space.shape:

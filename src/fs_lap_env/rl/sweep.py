@@ -287,9 +287,10 @@ def check_trial_kinds(grid: Sequence[dict[str, Any]], config_path: str | Path,
                 envs[key] = _env_shapes(cfg.env_id, cfg.env_kwargs)
             model = _model_shapes(Path(cfg.init_model))
             if model != envs[key]:
+                env_obs, env_act = envs[key]
                 raise InputError(f"{where}: init_model {cfg.init_model} does not fit this config's "
-                                 f"{cfg.env_id.removeprefix('fs_lap_env:')} (model observation / action shapes "
-                                 f"{model[0]} / {model[1]}, the env's {envs[key][0]} / {envs[key][1]})")
+                                 f"{cfg.env_id.removeprefix('fs_lap_env:')} (model observation / action "
+                                 f"shapes {model[0]} / {model[1]}, the env's {env_obs} / {env_act})")
 
 
 def _env_shapes(env_id: str, env_kwargs: dict[str, Any]) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -312,7 +313,8 @@ def _model_shapes(path: Path) -> tuple[tuple[int, ...], tuple[int, ...]]:
         with zipfile.ZipFile(path) as zf:
             data = json.loads(zf.read("data"))
         spaces = [data[name]["_shape"] for name in ("observation_space", "action_space")]
-        return tuple(tuple(int(n) for n in json.loads(sp)) for sp in spaces)  # type: ignore[return-value]
+        spaces = [json.loads(sp) if isinstance(sp, str) else sp for sp in spaces]
+        return tuple(tuple(int(n) for n in sp) for sp in spaces)  # type: ignore[return-value]
     except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile):
         raise InputError(f"init_model {path}: not a saved SB3 model (no observation / action spaces in "
                          "its data)") from None
@@ -477,9 +479,9 @@ def check_manifest_kinds(manifest: dict[str, Any], run_dir: str | Path) -> None:
         raw = yaml.safe_load(Path(config_file(c, run_dir)).read_text()) or {}
         env_ids = [k for k in raw if k != "fs_lap_env"]
         if any(is_endurance(str(k)) for k in env_ids):
-            raise InputError(f"--resume: the sweep in {run_dir} benchmarks on {suite}, which drives FSLap-v0 "
-                             f"laps, and its configuration {c.get('index', '?')} trains FSEndurance-v0: start "
-                             "a new sweep without --benchmark")
+            raise InputError(f"--resume: the sweep in {run_dir} benchmarks on {suite}, which drives "
+                             f"FSLap-v0 laps, and its configuration {c.get('index', '?')} trains "
+                             "FSEndurance-v0: start a new sweep without --benchmark")
 
 
 def config_file(configuration: dict[str, Any], run_dir: str | Path) -> str:
