@@ -60,9 +60,15 @@ def test_shipped_endurance_agent_matches_its_record(name):
     env = FSEnduranceEnv(**record["eval_env_kwargs"])
     run = run_endurance(env, model_policy(model))["run"]
     assert run["finished"] and run["traction_energy_kj"] <= env.engine.budget_kj
-    assert run["time_s"] == pytest.approx(ev["agent"]["time_s"], abs=1e-6)
+    # The record's evaluation ran at budget_fraction × a flat-out energy 0.02 % below the solver's
+    # (the one definition the engine now shares, solvers.energy.qss_energy_kj): its budget and the
+    # observation's energy ratios differ by that much, so the agent's time is reproduced to 2e-5
+    # (measured: 3 ms and 15 ms), and the energy-optimal run at the record's own budget exactly.
+    assert env.engine.budget_kj == pytest.approx(ev["budget_kj"], rel=1e-3)
+    assert run["time_s"] == pytest.approx(ev["agent"]["time_s"], rel=2e-5)
+    at_record = env.engine.energy_optimal(ev["budget_kj"])
+    assert at_record.time_s == pytest.approx(ev["energy_optimal"]["time_s"], rel=1e-9)
     ref = env.engine.energy_optimal()
-    assert ref.time_s == pytest.approx(ev["energy_optimal"]["time_s"], rel=1e-9)
     gap = run["time_s"] / ref.time_s - 1.0
     assert 0.0 < gap < 0.005  # the target: within 0.5 % of the energy-optimal run at the same energy
     assert all(s["finished"] and s["time_gap_to_energy_optimal"] < 0.005 for s in record["seeds"])
