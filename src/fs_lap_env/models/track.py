@@ -339,18 +339,28 @@ def load_segment_file(path: Path) -> Track:
 # ---------------------------------------------------------------------------
 
 CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+CURVATURE_COLUMN = "kappa_radpm"  # optional: curvature of the path to the next point [1/m], + left
+ALL_CSV_COLUMNS = (*CSV_COLUMNS, CURVATURE_COLUMN)
 MIN_CENTRELINE_POINTS = 6  # the quintic smoothing spline needs more points than its degree
 STRAIGHT_CURVATURE = 1.0 / 200.0  # |κ| below this counts as straight when naming sections [1/m]
 
 
-def read_centreline_csv(path: Path) -> np.ndarray:
-    """Read ``x_m, y_m[, w_tr_right_m, w_tr_left_m]`` rows (header optional, '#' allowed)."""
+def read_centreline_table(path: Path) -> dict[str, np.ndarray]:
+    """Read a centre-line CSV into its columns (``CSV_COLUMNS``, plus ``kappa_radpm`` if given).
+
+    Without a header the columns are ``x_m, y_m[, w_tr_right_m, w_tr_left_m]`` by position; a
+    header (optionally '#'-prefixed, as race-track databases write it) names them, in any order:
+    ``x_m`` and ``y_m`` are required, the two widths come together, and ``kappa_radpm`` (signed
+    curvature [1/m], + left, of the path from this row's point to the next one: the name of the
+    curvature column of TUMFTM's race-line files) makes the track load its curvature exactly
+    instead of fitting a smoothing spline (see ``track_from_centreline``).
+    """
     try:
         lines = path.read_text().splitlines()
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot read as text ({exc})") from None
     rows: list[list[float]] = []
-    ncols = None
+    columns: list[str] | None = None
     seen_header = False
     for lineno, line in enumerate(lines, start=1):
         text = line.strip()
@@ -362,27 +372,25 @@ def read_centreline_csv(path: Path) -> np.ndarray:
             header = [c for c in cells if c]
             # Only one header line; a '#' line is the header only if it names a known
             # column (e.g. "# x_m,y_m,w_tr_right_m,w_tr_left_m"), other comments are ignored.
-            is_header = bool(header) and (not comment or any(c in CSV_COLUMNS for c in header))
+            is_header = bool(header) and (not comment or any(c in ALL_CSV_COLUMNS for c in header))
             if is_header and not rows and not seen_header:
                 seen_header = True
-                unknown = [c for c in header if c not in CSV_COLUMNS]
-                if unknown:
-                    raise InputError(
-                        f"{path}, row {lineno}: unknown column '{unknown[0]}' "
-                        f"(expected {', '.join(CSV_COLUMNS)})"
-                    )
+                named = _header_columns(path, lineno, header)
+                # The header sets the columns when it names the curvature; otherwise, as always,
+                # the first row's count picks x, y or x, y and the two widths.
+                columns = named if CURVATURE_COLUMN in named else None
             continue
-        if ncols is None:
-            ncols = len(cells)
-            if ncols not in (2, 4):
+        if columns is None:
+            if len(cells) not in (2, 4):
                 raise InputError(
                     f"{path}, row {lineno}: expected 2 or 4 columns ({', '.join(CSV_COLUMNS)}), "
-                    f"got {ncols}"
+                    f"got {len(cells)}"
                 )
-        if len(cells) != ncols:
-            raise InputError(f"{path}, row {lineno}: expected {ncols} values, got {len(cells)}")
+            columns = list(CSV_COLUMNS[: len(cells)])
+        if len(cells) != len(columns):
+            raise InputError(f"{path}, row {lineno}: expected {len(columns)} values, got {len(cells)}")
         values = []
-        for col, cell in zip(CSV_COLUMNS, cells):
+        for col, cell in zip(columns, cells):
             try:
                 value = float(cell)
             except ValueError:
@@ -397,12 +405,41 @@ def read_centreline_csv(path: Path) -> np.ndarray:
         raise InputError(
             f"{path}: a centre line needs at least {MIN_CENTRELINE_POINTS} points, got {len(rows)}"
         )
-    pts = np.asarray(rows)
-    step = np.hypot(*np.diff(pts[:, :2], axis=0).T)
+    table = np.asarray(rows)
+    out = {col: table[:, j] for j, col in enumerate(columns)}
+    step = np.hypot(np.diff(out["x_m"]), np.diff(out["y_m"]))
     if np.any(step == 0):
         i = int(np.argmax(step == 0))
         raise InputError(f"{path}: points {i + 1} and {i + 2} coincide (zero-length step)")
-    return pts
+    return out
+
+
+def _header_columns(path: Path, lineno: int, header: list[str]) -> list[str]:
+    unknown = [c for c in header if c not in ALL_CSV_COLUMNS]
+    if unknown:
+        raise InputError(
+            f"{path}, row {lineno}: unknown column '{unknown[0]}' "
+            f"(expected {', '.join(ALL_CSV_COLUMNS)})"
+        )
+    if CURVATURE_COLUMN not in header:
+        return header
+    twice = [c for c in header if header.count(c) > 1]
+    if twice:
+        raise InputError(f"{path}, row {lineno}: column '{twice[0]}' is named twice")
+    missing = [c for c in CSV_COLUMNS[:2] if c not in header]
+    if missing:
+        raise InputError(f"{path}, row {lineno}: the header lacks column '{missing[0]}'")
+    if ("w_tr_right_m" in header) != ("w_tr_left_m" in header):
+        raise InputError(f"{path}, row {lineno}: give both track widths (w_tr_right_m, w_tr_left_m) "
+                         "or neither")
+    return header
+
+
+def read_centreline_csv(path: Path) -> np.ndarray:
+    """Read ``x_m, y_m[, w_tr_right_m, w_tr_left_m]`` rows (header optional, '#' allowed) as an
+    (n, 2) or (n, 4) array in that column order (``read_centreline_table`` also gives curvature)."""
+    table = read_centreline_table(path)
+    return np.column_stack([table[c] for c in CSV_COLUMNS if c in table])
 
 
 def _is_number(text: str) -> bool:
@@ -422,24 +459,34 @@ def track_from_centreline(
     default_start: StartMode | None = None,
     source: str = "",
     origin: str = "",
+    kappa_radpm: np.ndarray | None = None,
 ) -> Track:
-    """Track from centre-line points via a smoothing spline.
+    """Track from centre-line points via a smoothing spline (or their given curvature).
 
     Args:
         xy_m: (n, 2) points [m] in driving order; a closed track's last point need not repeat the first.
-        closed: circuit (periodic spline) or open run.
+        closed: circuit (periodic spline) or open run. A closed line is one whose ends meet in
+            position and heading: see ``check_centreline_shape`` for what is refused.
         ds_m: length of the constant-curvature pieces after resampling [m].
         smoothing_m: RMS distance the spline may stray from the points [m].
+        kappa_radpm: optional (n,) signed curvature [1/m] of the path from each point to the next
+            (on a closed line the last row's is that of the closing step; on an open run it is
+            unused). Given, there is no spline: each step is one piece of that curvature whose
+            length is the arc through the two points, so a line sampled exactly from arcs and
+            straights (``fs-lap tracks generate --out x.csv``) loads as exactly as its segment file.
     """
-    from scipy.interpolate import splev, splprep
-
     where = origin or name
     xy = np.asarray(xy_m, dtype=float)
     if xy.ndim != 2 or xy.shape[1] < 2 or not np.all(np.isfinite(xy[:, :2])):
         raise InputError(f"{where}: centre line must be an (n, 2) array of finite x, y [m]")
     xy = xy[:, :2]
+    kappa_given = None if kappa_radpm is None else np.asarray(kappa_radpm, dtype=float).ravel()
+    if kappa_given is not None and (len(kappa_given) != len(xy) or not np.all(np.isfinite(kappa_given))):
+        raise InputError(f"{where}: curvature must be one finite value [1/m] per centre-line point")
     if closed and len(xy) > 1 and np.hypot(*(xy[0] - xy[-1])) < 1e-9:
         xy = xy[:-1]
+        if kappa_given is not None:
+            kappa_given = kappa_given[:-1]
     if len(xy) < MIN_CENTRELINE_POINTS:
         raise InputError(
             f"{where}: a centre line needs at least {MIN_CENTRELINE_POINTS} distinct points, got {len(xy)}"
@@ -450,7 +497,11 @@ def track_from_centreline(
     if np.any(np.diff(chord) <= 0):
         i = int(np.argmax(np.diff(chord) <= 0))
         raise InputError(f"{where}: points {i + 1} and {i + 2} coincide (zero-length step)")
-    _check_centreline_turning(where, xy[:-1] if closed else xy, closed)
+    net_turn_rad = check_centreline_shape(where, xy[:-1] if closed else xy, closed)
+    if kappa_given is not None:
+        return _track_from_given_curvature(name, xy, kappa_given, closed, default_start, source, origin)
+    from scipy.interpolate import splev, splprep
+
     n = len(xy)
     try:
         tck, _ = splprep(
@@ -475,6 +526,8 @@ def track_from_centreline(
     d1x, d1y = splev(u_mid, tck, der=1)
     d2x, d2y = splev(u_mid, tck, der=2)
     kappa = (d1x * d2y - d1y * d2x) / np.power(d1x**2 + d1y**2, 1.5)
+    if closed:
+        _check_spline_follows_points(where, dense, dx, dy, net_turn_rad)
     px, py = splev(np.interp(s_nodes, s_dense, dense), tck)
     sections, piece_section = _sections_from_curvature(s_nodes, kappa)
     return Track(
@@ -491,13 +544,79 @@ def track_from_centreline(
     )
 
 
+CURVATURE_HEADING_TOL_DEG = 2.0  # largest kink the given curvature may leave between two steps [°]
+
+
+def _track_from_given_curvature(name: str, xy: np.ndarray, kappa: np.ndarray, closed: bool,
+                                default_start: StartMode | None, source: str, origin: str) -> Track:
+    """One constant-curvature piece per step between consecutive points (``xy`` already closed)."""
+    where = origin or name
+    steps = np.diff(xy, axis=0)
+    chord = np.hypot(steps[:, 0], steps[:, 1])
+    k = kappa[: len(chord)]
+    half = 0.5 * np.abs(k) * chord
+    if np.any(half > 1.0):
+        i = int(np.argmax(half > 1.0))
+        raise InputError(
+            f"{where}: row {i + 1}: field '{CURVATURE_COLUMN}': {k[i]:.6g} 1/m is too tight for the "
+            f"{chord[i]:.6g} m step to the next point (an arc of radius {1 / abs(k[i]):.6g} m cannot join them)"
+        )
+    safe = np.where(half > 1e-12, np.abs(k), 1.0)
+    length = np.where(half > 1e-12, 2.0 * np.arcsin(np.minimum(half, 1.0)) / safe, chord)
+    # The tangent at each point, seen from the step before it and the step after it, must agree.
+    phi = np.arctan2(steps[:, 1], steps[:, 0])
+    end_heading = phi + 0.5 * k * length
+    start_heading = phi - 0.5 * k * length
+    nxt = np.roll(start_heading, -1) if closed else start_heading[1:]
+    kink = np.abs((nxt - (end_heading if closed else end_heading[:-1]) + np.pi) % (2 * np.pi) - np.pi)
+    if len(kink) and kink.max() > math.radians(CURVATURE_HEADING_TOL_DEG):
+        j = int(np.argmax(kink))
+        raise InputError(
+            f"{where}: row {(j + 1) % len(chord) + 1}: field '{CURVATURE_COLUMN}': the given curvature "
+            f"leaves a {math.degrees(kink[j]):.2f}° kink in the heading at this point (at most "
+            f"{CURVATURE_HEADING_TOL_DEG:g}°): it does not match the points"
+        )
+    s_nodes = np.concatenate(([0.0], np.cumsum(length)))
+    if not s_nodes[-1] <= MAX_TRACK_LENGTH_M:
+        raise InputError(
+            f"{where}: the centre line is {s_nodes[-1]:.6g} m long, more than the "
+            f"{MAX_TRACK_LENGTH_M:.0f} m (100 km) a track may have"
+        )
+    sections, piece_section = _sections_from_curvature(s_nodes, k)
+    return Track(
+        name=name,
+        piece_s_m=s_nodes,
+        piece_kappa=np.asarray(k, dtype=float),
+        piece_section=piece_section,
+        sections=sections,
+        closed=closed,
+        default_start=default_start or ("flying" if closed else "standing"),
+        xy_m=xy.copy(),
+        source=source,
+        origin=origin,
+    )
+
+
 MAX_POINT_TURN_DEG = 150.0  # largest heading change between consecutive centre-line steps [°]
+MAX_CLOSING_GAP_STEPS = 4.0  # a closed line's last-to-first step, in median steps, at most
+NET_TURN_TOL_DEG = 1.0  # the net turning must be within this of 0° or ±360° [°]
 
 
-def _check_centreline_turning(where: str, xy: np.ndarray, closed: bool) -> None:
-    """Refuse a centre line that reverses (turns more than MAX_POINT_TURN_DEG between two
-    consecutive steps, e.g. a collinear out-and-back) or, when closed, does not turn through
-    ±360° net (a closed loop driven once round, as every circuit without a crossing is)."""
+def check_centreline_shape(where: str, xy: np.ndarray, closed: bool) -> float:
+    """Refuse a centre line that is not a track; return its net turning [rad].
+
+    Refused, each with one line naming the point or the numbers:
+
+    - a reversal: the line turns more than MAX_POINT_TURN_DEG between two consecutive steps
+      (e.g. a collinear out-and-back, or a closing step that doubles back);
+    - a closed line whose ends do not meet: the step from the last point back to the first is
+      longer than MAX_CLOSING_GAP_STEPS median steps and than every other step (an open run
+      is named ``*_open.csv``);
+    - a closed line whose net turning is neither ±360° (a loop driven once round, as every
+      circuit without a crossing is) nor 0° (a figure of eight: it crosses itself once, on a
+      bridge, and turns as far left as right). Any other value (±720°, …) means the points go
+      round more than once, i.e. the line overlaps itself by mistake.
+    """
     steps = np.diff(np.vstack([xy, xy[:1]]) if closed else xy, axis=0)
     heading = np.arctan2(steps[:, 1], steps[:, 0])
     turn = np.diff(np.concatenate([heading, heading[:1]]) if closed else heading)
@@ -511,13 +630,44 @@ def _check_centreline_turning(where: str, xy: np.ndarray, closed: bool) -> None:
             f"turns {math.degrees(abs(turn[big[0]])):.1f}° between consecutive steps (a reversal; "
             f"at most {MAX_POINT_TURN_DEG:.0f}° allowed)"
         )
-    if closed:
-        net = math.degrees(float(turn.sum()))
-        if abs(abs(net) - 360.0) > 1.0:
-            raise InputError(
-                f"{where}: a closed centre line must turn through ±360° net (once round the loop, "
-                f"no crossing), this one turns {net:.1f}°"
-            )
+    if not closed:
+        return float(turn.sum())
+    lengths = np.hypot(steps[:, 0], steps[:, 1])
+    gap, others = float(lengths[-1]), lengths[:-1]
+    median = float(np.median(others))
+    if gap > MAX_CLOSING_GAP_STEPS * median and gap > float(others.max()):
+        raise InputError(
+            f"{where}: the ends of the closed centre line are {gap:.6g} m apart, more than "
+            f"{MAX_CLOSING_GAP_STEPS:g} × the median point spacing ({median:.6g} m): the line is open "
+            "(name the file *_open.csv for an open run) or points are missing"
+        )
+    net = math.degrees(float(turn.sum()))
+    if min(abs(net), abs(abs(net) - 360.0)) > NET_TURN_TOL_DEG:
+        raise InputError(
+            f"{where}: a closed centre line must turn through ±360° net (once round the loop) or 0° "
+            f"(a figure of eight crossing itself once), this one turns {net:.1f}°: it goes round "
+            "more than once (points repeated or overlapping by mistake?)"
+        )
+    return math.radians(net)
+
+
+def _check_spline_follows_points(where: str, u: np.ndarray, dx: np.ndarray, dy: np.ndarray,
+                                 net_turn_rad: float) -> None:
+    """Refuse a closed spline that folds back: its net turning differs from the points' (a loop
+    or a cusp the smoothing put in) or its tangent stops (speed ~0 along the parameter)."""
+    speed = np.hypot(dx, dy)
+    if float(speed.min()) < 1e-3 * float(np.median(speed)):
+        i = int(np.argmin(speed))
+        raise InputError(f"{where}: the smoothing spline folds back near {u[i]:.1f} m along the "
+                         "points (a cusp): the points double back on themselves")
+    heading = np.unwrap(np.arctan2(dy, dx))
+    spline_net = float(heading[-1] - heading[0])
+    if abs(spline_net - net_turn_rad) > math.pi:
+        raise InputError(
+            f"{where}: the smoothing spline turns {math.degrees(spline_net):.0f}° net where the points "
+            f"turn {math.degrees(net_turn_rad):.0f}°: it folds back (a loop between points): the "
+            "points double back on themselves or are too sparse for the corners"
+        )
 
 
 def _sections_from_curvature(s: np.ndarray, kappa: np.ndarray) -> tuple[tuple[Section, ...], np.ndarray]:
@@ -547,12 +697,14 @@ def _sections_from_curvature(s: np.ndarray, kappa: np.ndarray) -> tuple[tuple[Se
 
 
 def load_centreline_file(path: Path, ds_m: float = 5.0, smoothing_m: float = 0.05) -> Track:
-    """Load a centre-line CSV; a file whose name ends in ``_open.csv`` is an open run."""
-    pts = read_centreline_csv(path)
+    """Load a centre-line CSV; a file whose name ends in ``_open.csv`` is an open run. A file
+    with a ``kappa_radpm`` column loads that curvature exactly (no spline)."""
+    table = read_centreline_table(path)
     closed = not path.stem.endswith("_open")
     return track_from_centreline(
-        path.stem, pts[:, :2], closed=closed, ds_m=ds_m, smoothing_m=smoothing_m,
-        source=f"centre line {path.name}", origin=str(path),
+        path.stem, np.column_stack([table["x_m"], table["y_m"]]), closed=closed, ds_m=ds_m,
+        smoothing_m=smoothing_m, source=f"centre line {path.name}", origin=str(path),
+        kappa_radpm=table.get(CURVATURE_COLUMN),
     )
 
 
@@ -569,7 +721,11 @@ def track_names() -> list[str]:
 
 
 def load_track(name_or_path: str | Path | Track) -> Track:
-    """A shipped track by name, a file path (.yaml/.yml/.toml/.csv), or a Track passed through."""
+    """A shipped track by name, a file path (.yaml/.yml/.toml/.csv), or a Track passed through.
+
+    A file is a segment track (YAML/TOML with ``segments``), a centre-line CSV (``x_m, y_m, …``)
+    or a cone map (YAML with ``cones_left`` / ``cones_right``, or a ``tag,x,y,…`` CSV: see
+    :mod:`fs_lap_env.models.cones`), told apart by content."""
     if isinstance(name_or_path, Track):
         return name_or_path
     text = str(name_or_path)
@@ -593,7 +749,14 @@ def load_track(name_or_path: str | Path | Track) -> Track:
 @lru_cache(maxsize=32)
 def _load_track_file(resolved: str, mtime_ns: int, shown: str) -> Track:
     """Parse a track file (cached by path and modification time)."""
+    from fs_lap_env.models import cones
+
     path = Path(shown)
     if path.suffix == ".csv":
+        if cones.is_cone_csv(path):
+            return cones.load_cone_file(path)[1]
         return load_centreline_file(path)
+    data = _read_mapping(path)
+    if cones.is_cone_mapping(data):
+        return cones.load_cone_file(path, data)[1]
     return load_segment_file(path)

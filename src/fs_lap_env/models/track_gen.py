@@ -672,8 +672,11 @@ def _segment_rows(layout: GeneratedLayout | Track) -> tuple[Track, list[dict]]:
 def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float = 1.0) -> Path:
     """Write a segment file (.yaml/.yml/.toml) or a centre-line CSV (.csv) that ``load_track`` reads.
 
-    The CSV has ``x_m, y_m, w_tr_right_m, w_tr_left_m`` every ~``ds_m`` metres (half the track
-    width each side); segment files keep the exact segments (floats written in full precision).
+    The CSV has ``x_m, y_m, w_tr_right_m, w_tr_left_m, kappa_radpm`` every ~``ds_m`` metres (half
+    the track width each side; the points exactly on the arcs, 1 µm rounding; the curvature of the
+    step to the next point), so it loads with the segments' curvature and lap length, not through
+    the smoothing spline a bare ``x_m, y_m`` line needs; segment files keep the exact segments
+    (floats written in full precision).
     """
     path = Path(path)
     if path.suffix not in EXPORT_SUFFIXES:
@@ -701,12 +704,17 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
             lines += [f"{k} = {_toml_value(v)}" for k, v in seg.items()]
         path.write_text("\n".join(lines) + "\n")
     else:
-        xy, _ = sample_centreline(rows, ds_m)
+        xy, s = sample_centreline(rows, ds_m)
+        # The curvature of each step to the next point: every point lies on its segment and the
+        # steps never straddle a segment boundary, so the loader rebuilds the segments exactly.
+        seg_start = np.concatenate(([0.0], np.cumsum([row["length_m"] for row in rows])[:-1]))
+        seg_of_point = np.searchsorted(seg_start, s, side="right") - 1
+        kappa = np.array([_kappa(row) for row in rows])[seg_of_point]
         half = 0.5 * width
         with path.open("w") as fh:
-            fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
-            for x, y in xy:
-                fh.write(f"{x:.4f},{y:.4f},{half:g},{half:g}\n")
+            fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m,kappa_radpm\n")
+            for (x, y), k in zip(xy, kappa):
+                fh.write(f"{x:.6f},{y:.6f},{half:g},{half:g},{float(k)!r}\n")
     return path
 
 
