@@ -45,11 +45,12 @@ import numpy as np
 from fs_lap_env.errors import InputError
 
 MAX_CONE_GAP_M = 12.0  # largest distance between consecutive cones of one side [m]
-MAX_CHAIN_TURN_DEG = 75.0  # largest turn of the ordering chain from one cone to the next [°]
+MAX_CHAIN_TURN_DEG = 90.0  # largest turn of the ordering chain from one cone to the next [°]
 SAMPLE_DS_M = 0.5  # spacing of the centre points along the left boundary [m]
 PIECE_DS_M = 1.0  # constant-curvature piece length of the resulting track [m]
 SMOOTHING_M = 0.05  # RMS distance the centre line may stray from the midpoints [m]
 MIN_CONES_PER_SIDE = 4
+PLACE_TURN_RAD = 0.5  # place_cones: at most this much edge turning between two cones [rad]
 LEFT_TAGS = ("blue",)
 RIGHT_TAGS = ("yellow",)
 START_TAGS = ("orange", "big_orange", "orange_big")
@@ -270,16 +271,26 @@ def centreline_from_cones(cones: ConeMap, where: str) -> ConeCentreline:
     """Centre points (midpoints across the track, every SAMPLE_DS_M) and the widths, start first."""
     left, right = _ordered_sides(cones, where)
     lp = _side_spline(left, where, "left (blue)", SAMPLE_DS_M)
-    rp = _side_spline(right, where, "right (yellow)", 0.1 * SAMPLE_DS_M)
+    rp = _side_spline(right, where, "right (yellow)", 0.2 * SAMPLE_DS_M)
     # nearest right-boundary point to each left-boundary point, in blocks to bound memory
     nearest = np.empty(len(lp), dtype=np.int64)
     for a in range(0, len(lp), 512):
         blk = lp[a:a + 512]
         d2 = (blk[:, None, 0] - rp[None, :, 0]) ** 2 + (blk[:, None, 1] - rp[None, :, 1]) ** 2
         nearest[a:a + 512] = np.argmin(d2, axis=1)
-    across = lp - rp[nearest]
-    width = np.hypot(across[:, 0], across[:, 1])
-    mid = 0.5 * (lp + rp[nearest])
+    # refine onto the two polyline steps either side of the nearest point (no quantisation)
+    foot = rp[nearest].copy()
+    best = np.hypot(*(lp - foot).T)
+    for other in (np.roll(np.arange(len(rp)), 1)[nearest], (nearest + 1) % len(rp)):
+        a, b = rp[nearest], rp[other]
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", lp - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        cand = a + t[:, None] * ab
+        dist = np.hypot(*(lp - cand).T)
+        better = dist < best
+        foot[better], best[better] = cand[better], dist[better]
+    width = best
+    mid = 0.5 * (lp + foot)
     ref = _start_reference(cones)
     if ref is not None:
         k = int(np.argmin(np.hypot(*(mid - ref).T)))
@@ -310,3 +321,27 @@ def load_cone_file(path: Path, data: dict | None = None) -> tuple[ConeCentreline
     track = track_from_centreline(path.stem, line.xy_m, closed=True, ds_m=PIECE_DS_M,
                                   smoothing_m=SMOOTHING_M, source=cones.source, origin=str(path))
     return line, track
+
+
+def place_cones(xy_m: np.ndarray, half_width_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Left and right cones (each (m, 2) [m], in driving order) every ~``spacing_m`` along the
+    edges ``half_width_m`` either side of a closed, densely sampled centre line ``xy_m`` (for
+    building synthetic cone maps of a known layout)."""
+    xy = np.asarray(xy_m, dtype=float)
+    ring = np.vstack([xy[-1:], xy, xy[:1]])
+    tangent = ring[2:] - ring[:-2]
+    tangent /= np.hypot(tangent[:, 0], tangent[:, 1])[:, None]
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    out = []
+    for sign in (1.0, -1.0):
+        edge = xy + sign * half_width_m * normal
+        steps = np.diff(np.vstack([edge, edge[:1]]), axis=0)
+        heading = np.unwrap(np.arctan2(steps[:, 1], steps[:, 0]))
+        turn = np.abs(np.diff(np.concatenate([heading, heading[:1] + (heading[-1] - heading[0])])))
+        # one cone per spacing_m of edge or per PLACE_TURN_RAD of its turning, whichever comes first
+        cost = np.hypot(steps[:, 0], steps[:, 1]) / spacing_m + turn / PLACE_TURN_RAD
+        q = np.concatenate(([0.0], np.cumsum(cost)))
+        count = max(MIN_CONES_PER_SIDE, int(round(q[-1])))
+        at = np.linspace(0.0, q[-1], count, endpoint=False)
+        out.append(np.column_stack([np.interp(at, q[:-1], edge[:, 0]), np.interp(at, q[:-1], edge[:, 1])]))
+    return out[0], out[1]

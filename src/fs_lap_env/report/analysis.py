@@ -147,6 +147,8 @@ def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, ov
     L = qss.track.length_m
     covered = float(s[-1]) if len(s) else 0.0
 
+    closed = qss.track.closed
+
     def agent_time(x):
         return np.interp(x, s, t, right=np.nan)
 
@@ -155,18 +157,45 @@ def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, ov
         vals = list(v[m]) + [float(np.interp(a, s, v)), float(np.interp(b, s, v))] if b <= covered else []
         return float(np.min(vals)) if vals else math.nan
 
+    def parts(a, b):
+        """[a, b] on the lap as pieces within [0, L]: a window past the line (b > L) wraps round."""
+        if not closed or b <= L + 1e-9:
+            return [(a, min(b, L) if closed else b)]
+        return [(a, L), (0.0, b - L)] if a < L - 1e-9 else [(a - L, b - L)]
+
+    def qss_min(a, b):
+        vals = []
+        for lo, hi in parts(a, b):
+            m = (qss.s_m >= lo - 1e-9) & (qss.s_m <= hi + 1e-9)
+            vals += list(qss.v_m_s[m]) + list(np.interp([lo, hi], qss.s_m, qss.v_m_s))
+        return float(np.min(vals))
+
+    def window_time(time_at, a, b):
+        return float(sum(time_at(hi) - time_at(lo) for lo, hi in parts(a, b)))
+
+    def agent_min(a, b):
+        vals = [agent_speed_min(lo, hi) for lo, hi in parts(a, b)]
+        return math.nan if any(math.isnan(x) for x in vals) else float(min(vals))
+
     phases = braking_phases(s, pedal, brake_threshold)
     zones = qss.braking_zones
     sections = {sec.name: sec for sec in qss.track.sections}
     rows: list[ZoneComparison] = []
-    # Each braking phase belongs to the zone whose end (the corner's entry) is nearest its end.
+    # Each braking phase belongs to the zone whose end (the corner's entry) is nearest its end
+    # (round the start line on a closed track).
     ends = np.array([z.s_end_m for z in zones])
-    owner = [int(np.argmin(np.abs(ends - ph[1]))) if len(ends) else -1 for ph in phases]
+
+    def gap(x):
+        d = np.abs(ends - x)
+        return np.minimum(d, L - d) if closed else d
+
+    owner = [int(np.argmin(gap(ph[1]))) if len(ends) else -1 for ph in phases]
     for k, z in enumerate(zones):
         cands = [ph for ph, o in zip(phases, owner) if o == k]
         sec = sections[z.corner]
-        corner_exit = sec.s_end_m if sec.s_end_m > z.s_end_m else sec.s_end_m + L
-        qss_apex = float(np.min(qss.v_m_s[(qss.s_m >= z.s_end_m - 1e-9) & (qss.s_m <= sec.s_end_m + 1e-9)]))
+        # The corner that ends the zone runs from the zone's end to the section's exit; on a closed
+        # lap either may lie past the start line (a zone that ends at s = L, a corner that wraps).
+        corner_exit = sec.s_end_m if sec.s_end_m > z.s_end_m + 1e-9 else sec.s_end_m + L
         if cands:
             bp = cands[-1][0]
             v_bp = float(v[cands[-1][2]])
@@ -175,12 +204,16 @@ def compare_lap(qss: QSSResult, trace: dict[str, np.ndarray], finished: bool, ov
         else:
             bp = v_bp = delta = before = None
         start = min(z.s_start_m, bp) if bp is not None else z.s_start_m
-        qss_t = float(np.interp(corner_exit, qss.s_m, qss.t_s) - np.interp(start, qss.s_m, qss.t_s))
-        lost = float(agent_time(corner_exit) - agent_time(start)) - qss_t
+        zone_end = z.s_end_m
+        if closed and start > zone_end + 1e-9:  # braking before the start line, the corner after it
+            zone_end, corner_exit = zone_end + L, corner_exit + L
+        qss_t = window_time(lambda x: float(np.interp(x, qss.s_m, qss.t_s)), start, corner_exit)
+        lost = window_time(agent_time, start, corner_exit) - qss_t
+        qss_apex = qss_min(zone_end, corner_exit)
         rows.append(ZoneComparison(
             zone=z.index, corner=z.corner, qss_braking_point_m=z.s_start_m, agent_braking_point_m=bp,
             delta_m=delta, qss_before_corner_m=z.before_corner_m, agent_before_corner_m=before,
-            qss_apex_m_s=qss_apex, agent_apex_m_s=agent_speed_min(z.s_end_m, sec.s_end_m),
+            qss_apex_m_s=qss_apex, agent_apex_m_s=agent_min(zone_end, corner_exit),
             qss_v_start_m_s=z.v_start_m_s, agent_v_start_m_s=v_bp, time_lost_s=lost,
         ))
     segs = []
