@@ -1,4 +1,5 @@
-"""``fs-lap tracks generate``: a seeded Formula Student layout written as a track file (and a PNG)."""
+"""``fs-lap tracks generate``: a seeded Formula Student layout written as a track file (and a PNG);
+``fs-lap tracks import``: a cone map turned into a centre-line CSV or a segment file."""
 
 from __future__ import annotations
 
@@ -24,6 +25,16 @@ def add_parser(commands: CommandRegistry) -> None:
     g.add_argument("--plot", type=output_file(".png"), metavar="PNG",
                    help="write a top-down view of the layout")
     g.add_argument("--json", action="store_true", help="print a machine-readable summary")
+
+    im = commands.subcommands("tracks").add_parser(
+        "import", handler=cmd_import,
+        help="build a track (centre line and widths) from a cone map: cones_left/cones_right YAML or "
+             "tag,x,y CSV (blue left, yellow right, orange start)")
+    im.add_argument("file", metavar="FILE", help="cone map (.yaml/.yml or .csv)")
+    im.add_argument("--out", required=True, type=output_file(".csv", ".yaml", ".yml"), metavar="FILE",
+                    help="track file to write: .csv (centre line, widths, curvature) or .yaml (segments)")
+    im.add_argument("--plot", type=output_file(".png"), metavar="PNG", help="write the cones and the centre line")
+    im.add_argument("--json", action="store_true", help="print a machine-readable summary")
 
 
 def _seed(text: str) -> int:
@@ -62,5 +73,57 @@ def cmd_generate(args) -> int:
     else:
         print(f"{summary['name']}: {summary['length_m']:.1f} m, {summary['segments']} segments, "
               + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in counts.items()))
+        print(f"written to {out}" + (f", plot {args.plot}" if args.plot else ""))
+    return 0
+
+
+def cmd_import(args) -> int:
+    from fs_lap_env.errors import InputError
+    from fs_lap_env.models import cones
+    from fs_lap_env.models.track import _read_mapping, track_from_segments
+    from fs_lap_env.models.track_gen import write_track
+
+    src = Path(args.file)
+    if not src.is_file():
+        raise InputError(f"{src}: cone map not found" if not src.exists() else f"{src}: not a file")
+    if src.suffix in (".yaml", ".yml"):
+        data = _read_mapping(src)
+        if not cones.is_cone_mapping(data):
+            raise InputError(f"{src}: not a cone map (no 'cones_left' / 'cones_right' lists)")
+        line, track = cones.load_cone_file(src, data)
+    elif src.suffix == ".csv":
+        if not cones.is_cone_csv(src):
+            raise InputError(f"{src}: not a cone map (expected rows tag,x,y with tags blue, yellow, orange, "
+                             "big_orange)")
+        line, track = cones.load_cone_file(src)
+    else:
+        raise InputError(f"{src}: unknown cone map extension '{src.suffix}' (use .yaml, .yml or .csv)")
+    out = Path(args.out)
+    with write_output(out) as scratch:
+        if out.suffix == ".csv":
+            cones.write_centreline_csv(line, track, scratch)
+        else:
+            seg_track = track_from_segments(track.name, cones.pieces_as_segments(track),
+                                            source=track.source, description=f"built from {src.name}")
+            write_track(seg_track, scratch)
+    if args.plot:
+        from fs_lap_env.report.render import plot_cone_map
+
+        with write_output(args.plot) as scratch:
+            plot_cone_map(line, track, scratch)
+    summary = {"name": track.name, "source": str(src), "length_m": round(track.length_m, 3),
+               "left_cones": len(line.cones.left), "right_cones": len(line.cones.right),
+               "orange_cones": len(line.cones.start_cones), "min_radius_m": round(track.min_radius_m, 3),
+               "track_width_m": [round(float(2 * line.w_left_m.min()), 3), round(float(2 * line.w_left_m.max()), 3)],
+               "out": str(out)}
+    if args.plot:
+        summary["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        lo, hi = summary["track_width_m"]
+        print(f"{summary['name']}: {summary['length_m']:.1f} m from {summary['left_cones']} left and "
+              f"{summary['right_cones']} right cones, width {lo:.2f} … {hi:.2f} m, "
+              f"min radius {summary['min_radius_m']:.2f} m")
         print(f"written to {out}" + (f", plot {args.plot}" if args.plot else ""))
     return 0

@@ -345,3 +345,29 @@ def place_cones(xy_m: np.ndarray, half_width_m: float, spacing_m: float) -> tupl
         at = np.linspace(0.0, q[-1], count, endpoint=False)
         out.append(np.column_stack([np.interp(at, q[:-1], edge[:, 0]), np.interp(at, q[:-1], edge[:, 1])]))
     return out[0], out[1]
+
+
+def write_centreline_csv(line: ConeCentreline, track, path: Path) -> Path:
+    """Write ``track`` (built from ``line``) as a centre-line CSV that loads back to the same pieces:
+    ``x_m, y_m, w_tr_right_m, w_tr_left_m, kappa_radpm``, one row per piece boundary, widths [m] of
+    the nearest centre point of the cone map."""
+    xy = track.geometry()[:-1]
+    d2 = (xy[:, None, 0] - line.xy_m[None, :, 0]) ** 2 + (xy[:, None, 1] - line.xy_m[None, :, 1]) ** 2
+    nearest = np.argmin(d2, axis=1)
+    with Path(path).open("w") as fh:
+        fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m,kappa_radpm\n")
+        for (x, y), i, k in zip(xy, nearest, track.piece_kappa):
+            fh.write(f"{x:.6f},{y:.6f},{line.w_right_m[i]:.4f},{line.w_left_m[i]:.4f},{float(k)!r}\n")
+    return Path(path)
+
+
+def pieces_as_segments(track) -> list[dict]:
+    """The track's constant-curvature pieces as segment-file rows (straights and arcs)."""
+    rows = []
+    for i, (length, k) in enumerate(zip(np.diff(track.piece_s_m), track.piece_kappa), start=1):
+        if abs(k) < 1.0 / 1e6:
+            rows.append({"name": f"P{i}", "type": "straight", "length_m": float(length)})
+        else:
+            rows.append({"name": f"P{i}", "type": "arc", "length_m": float(length), "radius_m": float(1.0 / abs(k)),
+                         "turn": "left" if k > 0 else "right"})
+    return rows

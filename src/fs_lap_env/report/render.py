@@ -290,3 +290,31 @@ def plot_track_layout(layout, path: str | Path, title: str | None = None) -> Pat
     ax.set_title(title or f"{tr.name}: {tr.length_m:.0f} m, width {layout.track_width_m:g} m, "
                  f"{len(layout.elements)} elements", fontsize=9)
     return _save(fig, path)
+
+
+def plot_cone_map(line, track, path: str | Path, title: str | None = None) -> Path:
+    """Top-down view of a cone map (``models.cones.ConeCentreline``): blue (left), yellow (right) and
+    orange cones, the centre line built from them and the start line with the driving direction."""
+    plt = _plt()
+    cones = line.cones
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    for pts, colour, label in ((cones.left, "tab:blue", "left (blue)"), (cones.right, "gold", "right (yellow)"),
+                               (cones.start_cones, "tab:orange", "orange")):
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], s=9, color=colour, edgecolor="0.3", linewidth=0.3,
+                       label=label, zorder=3)
+    xy = track.geometry()
+    ax.plot(xy[:, 0], xy[:, 1], color="0.25", lw=1.0, label="centre line", zorder=2)
+    d = xy[min(3, len(xy) - 1)] - xy[0]
+    ax.annotate("", xy=xy[0] + 4.0 * d / max(float(np.hypot(*d)), 1e-9), xytext=xy[0],
+                arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.5}, zorder=4)
+    ax.plot(*xy[0], marker="o", color="tab:red", ms=5, zorder=4, label="start")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or f"{track.name}: {track.length_m:.0f} m, min radius {track.min_radius_m:.2f} m")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
