@@ -607,11 +607,10 @@ def test_collinear_closed_centre_line_with_reversals_is_refused(tmp_path):
 
 
 def test_closed_centre_line_must_turn_once_round():
-    # a figure of eight (lemniscate) turns 0° net
-    th = np.linspace(0.0, 2 * np.pi, 80, endpoint=False)
-    eight = np.column_stack([100 * np.sin(th), 50 * np.sin(2 * th)])
+    # a figure of eight (lemniscate) turns 0° net: it loads (tests/test_layouts.py); twice round does not
+    twice = np.vstack([circle_xy(40.0, 60), circle_xy(40.5, 60)])
     with pytest.raises(InputError, match="±360° net") as err:
-        track_from_centreline("eight", eight)
+        track_from_centreline("twice", twice)
     assert_one_line(str(err.value))
     # a circle driven either way round is fine
     for xy in (circle_xy(40.0, 60), circle_xy(40.0, 60)[::-1]):

@@ -200,10 +200,10 @@ def test_centreline_csv_round_trip(tmp_path):
     lay = generate_layout(21, "endurance")
     path = write_track(lay, tmp_path / "gen.csv")
     header = path.read_text().splitlines()[0]
-    assert header == "x_m,y_m,w_tr_right_m,w_tr_left_m"
+    assert header == "x_m,y_m,w_tr_right_m,w_tr_left_m,kappa_radpm"
     back = load_track(path)
     assert back.closed
-    assert back.length_m == pytest.approx(lay.track.length_m, rel=5e-3)
+    assert back.length_m == pytest.approx(lay.track.length_m, rel=1e-6)
     xy_back = back.geometry()
     xy, _ = _centreline(lay.track, 1.0)
     # every spline point lies on the original centre line (within 5 cm)
@@ -211,7 +211,7 @@ def test_centreline_csv_round_trip(tmp_path):
     assert d.max() < 0.5
     t0 = lap_time(lay.track, "ojaswat2020_consistent", resolution_m=0.5)
     t1 = lap_time(back, "ojaswat2020_consistent", resolution_m=0.5)
-    assert t1 == pytest.approx(t0, rel=0.03)
+    assert t1 == pytest.approx(t0, rel=1e-4)
 
 
 def test_bad_arguments():

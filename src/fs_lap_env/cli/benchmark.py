@@ -23,6 +23,9 @@ def add_parser(commands: CommandRegistry) -> None:
     b.add_argument("--suite", default=DEFAULT_SUITE, choices=list(SUITES),
                    help=f"track suite (default {DEFAULT_SUITE}: "
                         f"{SUITES[DEFAULT_SUITE][0]})")
+    b.add_argument("--tracks", metavar="DIR",
+                   help="instead of a suite, every track file in DIR: segment YAML/TOML, centre-line CSV, "
+                        "cone maps (one row per track plus a summary)")
     b.add_argument("--config", help="agent config YAML for a bare model .zip (env settings)")
     b.add_argument("--vehicle", help="override the vehicle (default: the agent's; baselines: ojaswat2020)")
     b.add_argument("--json", metavar="FILE.json", type=output_file(".json"),
@@ -67,12 +70,12 @@ def cmd_benchmark(args) -> int:
                 print(f"  {label} · {row['track']}: finished {row['finished']} ratio {ratio}",
                       file=sys.stderr)
 
-        res = run_benchmark(make, kwargs, label, suite=args.suite, progress=progress)
+        res = run_benchmark(make, kwargs, label, suite=args.suite, progress=progress, tracks_dir=args.tracks)
         results.append(res)
-        print(f"agent {label} · suite {args.suite} · vehicle {res['vehicle']}")
+        print(f"agent {label} · suite {res['suite']} · vehicle {res['vehicle']}")
         print("\n".join(format_table(res)))
         print()
-    out: dict[str, Any] = results[0] if len(results) == 1 else {"suite": args.suite, "agents": results}
+    out: dict[str, Any] = results[0] if len(results) == 1 else {"suite": results[0]["suite"], "agents": results}
     if len(results) > 1:
         agg = across_runs(results)
         out["across_runs"] = agg

@@ -296,7 +296,15 @@ def centreline_from_cones(cones: ConeMap, where: str) -> ConeCentreline:
         k = int(np.argmin(np.hypot(*(mid - ref).T)))
         mid, width = np.roll(mid, -k, axis=0), np.roll(width, -k)
     # drop centre points that do not move on (several left points mapped onto one spot)
-    keep = np.concatenate(([True], np.hypot(*np.diff(mid, axis=0).T) > 1e-3 * SAMPLE_DS_M))
+    # and thin out centre points closer than half a sample (also across the seam at the start)
+    keep = np.ones(len(mid), dtype=bool)
+    last = 0
+    for i in range(1, len(mid)):
+        if np.hypot(*(mid[i] - mid[last])) >= 0.5 * SAMPLE_DS_M and (
+                np.hypot(*(mid[i] - mid[0])) >= 0.5 * SAMPLE_DS_M):
+            last = i
+        else:
+            keep[i] = False
     mid, width = mid[keep], width[keep]
     return ConeCentreline(mid, 0.5 * width, 0.5 * width, cones)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 from collections.abc import Callable
 
@@ -91,6 +92,21 @@ def suite_tracks(name: str) -> list[SuiteTrack]:
     return SUITES[name][1]()
 
 
+def folder_tracks(folder: str | Path) -> list[SuiteTrack]:
+    """Every track file in ``folder`` (not its subfolders), sorted by name: segment files
+    (.yaml/.yml/.toml), centre-line CSVs and cone maps (see ``load_track``). A folder that does
+    not exist or holds no track file is a one-line ``InputError``."""
+    from fs_lap_env.models.track import TRACK_SUFFIXES
+
+    path = Path(folder)
+    if not path.is_dir():
+        raise InputError(f"{path}: track folder not found" if not path.exists() else f"{path}: not a folder")
+    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix in TRACK_SUFFIXES)
+    if not files:
+        raise InputError(f"{path}: no track files in the folder (expected {', '.join(TRACK_SUFFIXES)})")
+    return [SuiteTrack(str(p)) for p in files]
+
+
 def track_result(env, result: dict[str, Any]) -> dict[str, Any]:
     """One track's benchmark row from ``run_episode``'s result on ``env`` (an ``FSLapEnv``)."""
     from fs_lap_env.report.analysis import compare_lap
@@ -143,21 +159,31 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_benchmark(make_driver: Callable[[Any], Any], env_kwargs: dict[str, Any], label: str,
                   suite: str = DEFAULT_SUITE,
-                  progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Drive one lap on every track of ``suite`` with ``make_driver(env)`` (anything with SB3's
+                  progress: Callable[[dict[str, Any]], None] | None = None,
+                  tracks_dir: str | Path | None = None) -> dict[str, Any]:
+    """Drive one lap on every track of ``suite`` (or of the folder ``tracks_dir``: every track
+    file in it, see ``folder_tracks``) with ``make_driver(env)`` (anything with SB3's
     ``predict``), in an ``FSLapEnv`` built from ``env_kwargs`` (the agent's evaluation settings)
     with the track replaced; the per-track rows and the summaries (generated tracks, named
-    tracks, all)."""
+    tracks, all). A folder's rows also carry the file (``file``)."""
     from fs_lap_env.envs.lap import FSLapEnv
     from fs_lap_env.rl.agents import run_episode
 
-    tracks = suite_tracks(suite)
+    if tracks_dir is not None:
+        tracks = folder_tracks(tracks_dir)
+        suite = f"folder {tracks_dir}"
+        description = f"the {len(tracks)} track files in {tracks_dir}"
+    else:
+        tracks = suite_tracks(suite)
+        description = SUITES[suite][0]
     kwargs = {k: v for k, v in env_kwargs.items() if k not in ("track", "track_seeds", "track_kind")}
     rows = []
     for st in tracks:
         env = FSLapEnv(track=st.load(), **kwargs)
         row = track_result(env, run_episode(env, make_driver(env), seed=0, deterministic=True))
         row["generated"] = st.generated
+        if tracks_dir is not None:
+            row["file"] = st.name
         rows.append(row)
         env.close()
         if progress is not None:
@@ -167,7 +193,7 @@ def run_benchmark(make_driver: Callable[[Any], Any], env_kwargs: dict[str, Any],
     return {
         "agent": label,
         "suite": suite,
-        "suite_description": SUITES[suite][0],
+        "suite_description": description,
         "vehicle": str(kwargs.get("vehicle", "ojaswat2020")),
         "env_kwargs": kwargs,
         "tracks": rows,
