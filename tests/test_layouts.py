@@ -55,7 +55,8 @@ def test_open_ended_line_called_closed_is_refused(tmp_path):
     th = np.linspace(0.0, 1.5 * np.pi, 60)  # three quarters of a circle
     xy = np.column_stack([50 * np.cos(th), 50 * np.sin(th)])
     path = write(tmp_path / "u.csv", "x_m,y_m\n" + "".join(f"{x},{y}\n" for x, y in xy))
-    with pytest.raises(InputError, match=r"u.csv: the ends of the closed centre line are .* apart.*_open.csv") as err:
+    words = r"u.csv: the ends of the closed centre line are .* apart.*_open.csv"
+    with pytest.raises(InputError, match=words) as err:
         load_track(path)
     assert_one_line(str(err.value))
     # the same points as an open run load
@@ -116,7 +117,8 @@ def _cone_files(tmp_path, segments, name, seed=0):
     doc = {"cones_left": left.tolist(), "cones_right": right.tolist(), "cones_orange": [],
            "cones_orange_big": [list(p) for p in start], "starting_pose_front_wing": [0.0, 0.0, 0.0]}
     yml = write(tmp_path / f"{name}.yaml", yaml.safe_dump(doc))
-    rows = ([("blue", *p) for p in left] + [("yellow", *p) for p in right] + [("big_orange", *p) for p in start])
+    rows = ([("blue", *p) for p in left] + [("yellow", *p) for p in right]
+            + [("big_orange", *p) for p in start])
     order = np.random.default_rng(seed).permutation(len(rows))
     text = "tag,x,y,direction,x_variance,y_variance,xy_covariance\n" + "".join(
         f"{rows[i][0]},{rows[i][1]:.4f},{rows[i][2]:.4f},0.0,0.01,0.01,0.0\n" for i in order)
@@ -174,9 +176,8 @@ def test_bad_cone_csv_is_one_line(tmp_path, text, words):
 
 
 def test_open_cone_map_is_refused(tmp_path):
-    xy = np.column_stack([np.arange(0.0, 80.0, 0.1), np.zeros(800)])
-    doc = {"cones_left": [[x, 1.5] for x in range(0, 80, 4)], "cones_right": [[x, -1.5] for x in range(0, 80, 4)]}
-    assert len(xy)
+    doc = {"cones_left": [[x, 1.5] for x in range(0, 80, 4)],
+           "cones_right": [[x, -1.5] for x in range(0, 80, 4)]}
     with pytest.raises(InputError, match="do not close the loop") as err:
         load_track(write(tmp_path / "accel.yaml", yaml.safe_dump(doc)))
     assert_one_line(str(err.value))
@@ -193,7 +194,8 @@ def test_tracks_import_writes_csv_and_yaml_that_load_the_same(tmp_path, capsys):
     direct = load_track(csv_path)
     for out in (tmp_path / "o.csv", tmp_path / "o.yaml"):
         png = tmp_path / f"{out.stem}{out.suffix[1:]}.png"
-        assert cli_main(["tracks", "import", str(csv_path), "--out", str(out), "--plot", str(png), "--json"]) == 0
+        argv = ["tracks", "import", str(csv_path), "--out", str(out), "--plot", str(png), "--json"]
+        assert cli_main(argv) == 0
         summary = json.loads(capsys.readouterr().out)
         assert summary["left_cones"] > 0 and png.stat().st_size > 0
         back = load_track(out)

@@ -75,7 +75,8 @@ def cmd_benchmark(args) -> int:
         print(f"agent {label} · suite {res['suite']} · vehicle {res['vehicle']}")
         print("\n".join(format_table(res)))
         print()
-    out: dict[str, Any] = results[0] if len(results) == 1 else {"suite": results[0]["suite"], "agents": results}
+    out: dict[str, Any] = (results[0] if len(results) == 1
+                           else {"suite": results[0]["suite"], "agents": results})
     if len(results) > 1:
         agg = across_runs(results)
         out["across_runs"] = agg

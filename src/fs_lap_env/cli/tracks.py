@@ -33,7 +33,8 @@ def add_parser(commands: CommandRegistry) -> None:
     im.add_argument("file", metavar="FILE", help="cone map (.yaml/.yml or .csv)")
     im.add_argument("--out", required=True, type=output_file(".csv", ".yaml", ".yml"), metavar="FILE",
                     help="track file to write: .csv (centre line, widths, curvature) or .yaml (segments)")
-    im.add_argument("--plot", type=output_file(".png"), metavar="PNG", help="write the cones and the centre line")
+    im.add_argument("--plot", type=output_file(".png"), metavar="PNG",
+                    help="write the cones and the centre line")
     im.add_argument("--json", action="store_true", help="print a machine-readable summary")
 
 
@@ -114,7 +115,8 @@ def cmd_import(args) -> int:
     summary = {"name": track.name, "source": str(src), "length_m": round(track.length_m, 3),
                "left_cones": len(line.cones.left), "right_cones": len(line.cones.right),
                "orange_cones": len(line.cones.start_cones), "min_radius_m": round(track.min_radius_m, 3),
-               "track_width_m": [round(float(2 * line.w_left_m.min()), 3), round(float(2 * line.w_left_m.max()), 3)],
+               "track_width_m": [round(float(2 * line.w_left_m.min()), 3),
+                                 round(float(2 * line.w_left_m.max()), 3)],
                "out": str(out)}
     if args.plot:
         summary["plot"] = str(args.plot)

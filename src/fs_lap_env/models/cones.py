@@ -131,7 +131,8 @@ def read_cone_csv(path: Path) -> ConeMap:
             try:
                 value = float(cells[col])
             except ValueError:
-                raise InputError(f"{path}, row {lineno}: field '{name}': '{cells[col]}' is not a number") from None
+                raise InputError(
+                    f"{path}, row {lineno}: field '{name}': '{cells[col]}' is not a number") from None
             if not math.isfinite(value):
                 raise InputError(f"{path}, row {lineno}: field '{name}': {cells[col]} is not finite")
             xy.append(value)
@@ -376,6 +377,7 @@ def pieces_as_segments(track) -> list[dict]:
         if abs(k) < 1.0 / 1e6:
             rows.append({"name": f"P{i}", "type": "straight", "length_m": float(length)})
         else:
-            rows.append({"name": f"P{i}", "type": "arc", "length_m": float(length), "radius_m": float(1.0 / abs(k)),
+            rows.append({"name": f"P{i}", "type": "arc", "length_m": float(length),
+                         "radius_m": float(1.0 / abs(k)),
                          "turn": "left" if k > 0 else "right"})
     return rows

@@ -559,7 +559,8 @@ def _track_from_given_curvature(name: str, xy: np.ndarray, kappa: np.ndarray, cl
         i = int(np.argmax(half > 1.0))
         raise InputError(
             f"{where}: row {i + 1}: field '{CURVATURE_COLUMN}': {k[i]:.6g} 1/m is too tight for the "
-            f"{chord[i]:.6g} m step to the next point (an arc of radius {1 / abs(k[i]):.6g} m cannot join them)"
+            f"{chord[i]:.6g} m step to the next point (an arc of radius {1 / abs(k[i]):.6g} m cannot "
+            "join them)"
         )
     safe = np.where(half > 1e-12, np.abs(k), 1.0)
     length = np.where(half > 1e-12, 2.0 * np.arcsin(np.minimum(half, 1.0)) / safe, chord)

@@ -298,7 +298,8 @@ def plot_cone_map(line, track, path: str | Path, title: str | None = None) -> Pa
     plt = _plt()
     cones = line.cones
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
-    for pts, colour, label in ((cones.left, "tab:blue", "left (blue)"), (cones.right, "gold", "right (yellow)"),
+    for pts, colour, label in ((cones.left, "tab:blue", "left (blue)"),
+                               (cones.right, "gold", "right (yellow)"),
                                (cones.start_cones, "tab:orange", "orange")):
         if len(pts):
             ax.scatter(pts[:, 0], pts[:, 1], s=9, color=colour, edgecolor="0.3", linewidth=0.3,
