@@ -255,3 +255,7 @@ def test_benchmark_over_a_folder_of_user_tracks(tmp_path, capsys):
     assert "cone_oval" in text and "eight" in text and "all" in text
     assert cli_main(["benchmark", "--agent", "qss-reference", "--tracks", str(tmp_path / "none")]) == 2
     assert "track folder not found" in capsys.readouterr().err
+    write(folder / "broken.csv", "x_m,y_m\n0,0\n1,1\n")
+    assert cli_main(["benchmark", "--agent", "qss-reference", "--tracks", str(folder), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "broken.csv" in err and "at least 6 points" in err and len(err.strip().splitlines()) == 1

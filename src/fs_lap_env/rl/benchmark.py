@@ -171,6 +171,8 @@ def run_benchmark(make_driver: Callable[[Any], Any], env_kwargs: dict[str, Any],
 
     if tracks_dir is not None:
         tracks = folder_tracks(tracks_dir)
+        for st in tracks:  # a file that does not load stops the run before any lap (loads are cached)
+            st.load()
         suite = f"folder {tracks_dir}"
         description = f"the {len(tracks)} track files in {tracks_dir}"
     else:
