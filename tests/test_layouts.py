@@ -259,3 +259,13 @@ def test_benchmark_over_a_folder_of_user_tracks(tmp_path, capsys):
     assert cli_main(["benchmark", "--agent", "qss-reference", "--tracks", str(folder), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "broken.csv" in err and "at least 6 points" in err and len(err.strip().splitlines()) == 1
+
+
+def test_pentagram_goes_round_twice_and_is_refused():
+    # a five-pointed star drawn in one stroke: every corner turns 144° (not a reversal), 720° net
+    th = np.arange(5) * 4 * math.pi / 5
+    corners = np.column_stack([50 * np.cos(th), 50 * np.sin(th)])
+    pts = np.vstack([np.linspace(corners[i], corners[(i + 1) % 5], 8, endpoint=False) for i in range(5)])
+    with pytest.raises(InputError, match=r"turns 720\.0°") as err:
+        track_from_centreline("star", pts)
+    assert_one_line(str(err.value))
