@@ -269,3 +269,12 @@ def test_pentagram_goes_round_twice_and_is_refused():
     with pytest.raises(InputError, match=r"turns 720\.0°") as err:
         track_from_centreline("star", pts)
     assert_one_line(str(err.value))
+
+
+def test_cone_yaml_with_sides_swapped_is_refused(tmp_path):
+    _, yml, _ = _cone_files(tmp_path, OVAL, "oval")
+    doc = yaml.safe_load(yml.read_text())
+    doc["cones_left"], doc["cones_right"] = doc["cones_right"], doc["cones_left"]
+    with pytest.raises(InputError, match=r"swapped.yaml: the left \(blue\) cones lie on the right") as err:
+        load_track(write(tmp_path / "swapped.yaml", yaml.safe_dump(doc)))
+    assert_one_line(str(err.value))

@@ -30,7 +30,8 @@ How the centre line is built (``centreline_from_cones``):
    hand-placed cones.
 
 Only closed layouts (trackdrive / autocross loops) are built: a map whose sides do not close is
-refused, as is a side with cones that the chain cannot reach.
+refused, as is a side with cones that the chain cannot reach, and an ordered map whose left (blue)
+cones lie on the right of the driving direction.
 """
 
 from __future__ import annotations
@@ -292,6 +293,12 @@ def centreline_from_cones(cones: ConeMap, where: str) -> ConeCentreline:
         foot[better], best[better] = cand[better], dist[better]
     width = best
     mid = 0.5 * (lp + foot)
+    # the left cones must lie to the left of the direction the left side runs in
+    tangent = np.roll(mid, -1, axis=0) - np.roll(mid, 1, axis=0)
+    on_left = tangent[:, 0] * (lp - mid)[:, 1] - tangent[:, 1] * (lp - mid)[:, 0] > 0
+    if on_left.mean() < 0.5:
+        raise InputError(f"{where}: the left (blue) cones lie on the right of the driving direction their "
+                         "order gives (left and right swapped, or a side listed backwards?)")
     ref = _start_reference(cones)
     if ref is not None:
         k = int(np.argmin(np.hypot(*(mid - ref).T)))
@@ -321,12 +328,12 @@ def track_from_cone_map(cones: ConeMap, name: str, where: str):
 
 def load_cone_file(path: Path, data: dict | None = None) -> tuple[ConeCentreline, object]:
     """(centre line with widths, Track) from a cone CSV, or a cone YAML whose parsed mapping is ``data``."""
+    from fs_lap_env.models.track import track_from_centreline
+
     cones = cone_map_from_mapping(data, str(path)) if data is not None else read_cone_csv(path)
     cones = ConeMap(cones.left, cones.right, cones.start_cones, cones.ordered, cones.start_xy,
                     f"cone map {path.name}")
     line = centreline_from_cones(cones, str(path))
-    from fs_lap_env.models.track import track_from_centreline
-
     track = track_from_centreline(path.stem, line.xy_m, closed=True, ds_m=PIECE_DS_M,
                                   smoothing_m=SMOOTHING_M, source=cones.source, origin=str(path))
     return line, track
