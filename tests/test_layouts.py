@@ -130,7 +130,8 @@ def _distance_to(points, line):
     return d.min(axis=1)
 
 
-@pytest.mark.parametrize("segments", [OVAL, "autocross"], ids=["oval", "autocross-7"])
+@pytest.mark.parametrize("segments", [OVAL, pytest.param("autocross", marks=pytest.mark.slow)],
+                         ids=["oval", "autocross-7"])
 def test_cone_map_recovers_centre_line_and_widths(tmp_path, segments):
     if segments == "autocross":
         segments = [dict(s) for s in generate_layout(7, "autocross").segments]
@@ -189,6 +190,7 @@ def test_shipped_cone_map_example_loads():
     assert track.min_radius_m >= 2.5
 
 
+@pytest.mark.slow
 def test_tracks_import_writes_csv_and_yaml_that_load_the_same(tmp_path, capsys):
     _, _, csv_path = _cone_files(tmp_path, OVAL, "oval")
     direct = load_track(csv_path)
