@@ -506,6 +506,7 @@ def test_env_settings_check_works_with_a_pydantic_config_class(monkeypatch):
     """The engine's LapConfig becomes a strict pydantic model: the same one-line errors come out."""
     import pydantic
 
+    from fs_lap_env.rl import config as rl_config
     from fs_lap_env.rl import training
 
     class StrictConfig(pydantic.BaseModel):
@@ -520,7 +521,7 @@ def test_env_settings_check_works_with_a_pydantic_config_class(monkeypatch):
                 raise InputError(f"FSLap argument 'laps': {value} is not allowed (1…100)")
             return value
 
-    monkeypatch.setattr(training, "_env_config_class", lambda: StrictConfig)
+    monkeypatch.setattr(rl_config, "_config_class_of", lambda env_id: StrictConfig)
     assert training.env_setting_names() == ["dt_s", "laps"]
     assert training.validate_env_kwargs({"dt_s": 0.1, "laps": 2}, "cfg") == {"dt_s": 0.1, "laps": 2}
     for kwargs, fragments in [({"dt_s": "0.05"}, ["cfg", "dt_s"]), ({"dt_s": 5.0}, ["cfg", "dt_s"]),

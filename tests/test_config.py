@@ -21,7 +21,10 @@ from fs_lap_env.envs.lap import FSLapDiscreteEnv, FSLapEnv
 from fs_lap_env.envs.sb3 import FSLapSB3VecEnv
 from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.errors import InputError
-from fs_lap_env.sim.engine import ALLOWED, LapConfig, LapEngine
+from fs_lap_env.sim.endurance import ALLOWED as ENDURANCE_ALLOWED
+from fs_lap_env.sim.endurance import EnduranceConfig
+from fs_lap_env.sim.engine import ALLOWED, DEFAULT_DT_S, SUBSTEP_MAX_S, LapConfig, LapEngine, lap_inputs
+from fs_lap_env.sim.settings import StrictSettings
 
 ENV_CLASSES = [FSLapEnv, FSLapDiscreteEnv, FSLapVectorEnv, FSLapSB3VecEnv]
 
@@ -81,11 +84,27 @@ def test_ranges_stated_in_the_error(field, value):
     ({"preview_m": (1.0, 1000.5)}, "preview_m"),
     ({"random_start_speed": (1.0, 0.5)}, "random_start_speed"),
     ({"random_start_speed": (0.5, 1.6)}, "random_start_speed"),
-    ({"track": "acceleration", "laps": 2}, "open run"),
-    ({"track": "no_such_track"}, "unknown track"),
 ])
 def test_cross_field_rules(settings_, match):
     refused(match=match, **settings_)
+
+
+@pytest.mark.parametrize("settings_, match", [
+    ({"track": "acceleration", "laps": 2}, "open run"),
+    ({"track": "no_such_track"}, "unknown track"),
+    ({"vehicle": "no_such_car"}, "unknown vehicle"),
+])
+def test_the_config_holds_names_and_the_engine_resolves_them(settings_, match):
+    """A config is what the user gave, validated; loading tracks and vehicles (and the rules that
+    need them) is the engine's, before any QSS solve, in one line."""
+    config = LapConfig(**settings_)
+    for name, value in settings_.items():
+        assert getattr(config, name) == value
+    with pytest.raises(InputError, match=match) as info:
+        lap_inputs(config)
+    assert "\n" not in str(info.value)
+    with pytest.raises(InputError, match=match):
+        LapEngine(config)
 
 
 def test_cross_field_rules_come_before_the_qss_solve(monkeypatch):
@@ -97,7 +116,7 @@ def test_cross_field_rules_come_before_the_qss_solve(monkeypatch):
     packing_module.clear_cache()
     monkeypatch.setattr(packing_module, "solve_qss", no_solve)
     bad_configs = ({"track": "acceleration", "laps": 3}, {"preview_m": (1.0, 1e15)},
-                   {"dt_s": 0.2, "substeps": 1})
+                   {"dt_s": 0.2, "substeps": 1}, {"track": ["skidpad", "acceleration"], "laps": 2})
     for bad in bad_configs:
         with pytest.raises(InputError):
             LapEngine(LapConfig(**bad))
@@ -135,12 +154,103 @@ def test_preview_bounded_so_reset_returns(last, points):
 
 @pytest.mark.parametrize("cls", ENV_CLASSES)
 def test_constructors_take_the_config_as_explicit_keywords(cls):
-    params = inspect.signature(cls.__init__).parameters
-    for name, field in LapConfig.model_fields.items():
-        assert name in params, (cls.__name__, name)
-        assert params[name].kind is inspect.Parameter.KEYWORD_ONLY
-        assert params[name].default == field.default, (cls.__name__, name)
+    for params in (inspect.signature(cls.__init__).parameters, inspect.signature(cls).parameters):
+        for name, field in LapConfig.model_fields.items():
+            assert name in params, (cls.__name__, name)
+            assert params[name].kind is inspect.Parameter.KEYWORD_ONLY
+            assert params[name].default == field.default, (cls.__name__, name)
+        assert not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
     with pytest.raises(InputError, match="'overspeeed' is unknown"):
         cls(overspeeed="penalty")
     with pytest.raises(InputError, match="'laps'"):
         cls(laps=True)
+
+
+OWN_ARGUMENTS = {FSLapEnv: ["render_mode"], FSLapDiscreteEnv: ["render_mode", "levels"],
+                 FSLapVectorEnv: ["num_envs", "render_mode"], FSLapSB3VecEnv: ["num_envs", "seed"]}
+
+
+@pytest.mark.parametrize("cls", ENV_CLASSES)
+def test_help_shows_every_setting_with_its_default_after_the_own_arguments(cls):
+    """The settings are declared once (LapConfig); each front end's signature is its own arguments,
+    still explicit and first, then every setting with its default, as ``help()`` prints it."""
+    import pydoc
+
+    params = list(inspect.signature(cls).parameters.values())
+    own = OWN_ARGUMENTS[cls]
+    assert [p.name for p in params] == own + list(LapConfig.field_names())
+    assert all(p.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD for p in params[:len(own)])
+    text = pydoc.render_doc(cls, renderer=pydoc.plaintext)
+    for name, field in LapConfig.model_fields.items():
+        assert f"{name}: " in text, name
+        assert f" = {field.default!r}" in text, name
+    assert f"dt_s: float = {DEFAULT_DT_S}" in text and "Annotated" not in text
+
+
+def test_both_configs_share_one_strict_base():
+    assert issubclass(LapConfig, StrictSettings) and issubclass(EnduranceConfig, StrictSettings)
+    for cls, label in ((LapConfig, "FSLap"), (EnduranceConfig, "FSEndurance")):
+        with pytest.raises(InputError) as info:
+            cls(dt_s=True, bogus=1)
+        message = str(info.value)
+        assert "\n" not in message
+        assert f"{label} argument 'bogus' is unknown (allowed: {', '.join(cls.field_names())})" in message
+        assert f"{label} argument 'dt_s': True is not allowed ({cls.allowed('dt_s')})" in message
+    # the endurance takes the FSLap engine's step and its limits
+    assert EnduranceConfig().dt_s == LapConfig().dt_s == DEFAULT_DT_S
+    assert EnduranceConfig.model_fields["dt_s"].metadata == LapConfig.model_fields["dt_s"].metadata
+    with pytest.raises(InputError, match=f"sub-step is longer than {SUBSTEP_MAX_S} s"):
+        EnduranceConfig(dt_s=0.2, substeps=1)
+
+
+def _declared_bounds(field) -> list[float]:
+    import annotated_types as at
+
+    out = []
+    for m in field.metadata:
+        for cls, attr in ((at.Ge, "ge"), (at.Gt, "gt"), (at.Le, "le"), (at.Lt, "lt")):
+            if isinstance(m, cls):
+                out.append(getattr(m, attr))
+    return out
+
+
+@pytest.mark.parametrize("cls, allowed", [(LapConfig, ALLOWED), (EnduranceConfig, ENDURANCE_ALLOWED)])
+def test_the_allowed_text_is_generated_from_the_fields(cls, allowed):
+    """Every setting's allowed text comes from its declaration: each bound it declares, stated with
+    the field's unit, and its values (a Literal's names, True or False)."""
+    assert allowed == cls.allowed_settings() and list(allowed) == list(cls.field_names())
+    for name, field in cls.model_fields.items():
+        text = allowed[name]
+        for bound in _declared_bounds(field):
+            shown = f"{bound:g}".replace("e+0", "e")
+            assert shown in text, (name, bound, text)
+        unit = (field.json_schema_extra or {}).get("unit")
+        if unit:
+            assert unit in text, (name, text)
+        if field.annotation is bool:
+            assert text.startswith("True or False"), (name, text)
+        assert cls.meaning(name), f"{name} has no meaning declared"
+
+
+def test_a_changed_bound_changes_the_error(monkeypatch):
+    """The error states the bound the field declares (no second copy to keep equal)."""
+    import pydantic
+
+    class Narrow(StrictSettings):
+        label = "Narrow"
+        width_m: float = pydantic.Field(1.0, ge=0.5, le=2.5, description="a width",
+                                        json_schema_extra={"unit": "m"})
+
+    with pytest.raises(InputError) as info:
+        Narrow(width_m=3.0)
+    assert str(info.value) == "Narrow argument 'width_m': 3.0 is not allowed (a number 0.5 ≤ width_m ≤ 2.5 m)"
+
+
+def test_gym_make_passes_settings_through_the_one_declaration():
+    import gymnasium as gym
+
+    env = gym.make("FSLap-v0", track="skidpad", dt_s=0.1, braking_lookahead=True)
+    assert env.unwrapped.engine.config.dt_s == 0.1 and env.unwrapped.engine.config.braking_lookahead
+    with pytest.raises(InputError, match="'overspeeed' is unknown"):
+        gym.make("FSLap-v0", track="skidpad", overspeeed="penalty")
+    env.close()

@@ -511,11 +511,11 @@ def test_kernel_choice_medians_ignore_a_slow_first_call_per_run():
 
 
 def test_package_import_loads_no_threads_and_leaves_the_environment_as_it_was():
-    """Importing the package sets OMP_WAIT_POLICY=PASSIVE (unless the user set it) and loads no
-    threading layer: ``multiprocessing``'s start method can still be chosen, and a process forked
-    after the import can run the parallel kernels. ``_openmp.load_threads`` (run before the first
-    parallel call) loads it with the bounded spin and leaves no GOMP_SPINCOUNT behind; a user's
-    values are kept."""
+    """Importing the package sets nothing in the environment and loads no threading layer:
+    ``multiprocessing``'s start method can still be chosen, and a process forked after the import
+    can run the parallel kernels. ``_openmp.load_threads`` (run before the first parallel call)
+    loads it with passive waiting and the bounded spin and leaves neither OMP_WAIT_POLICY nor
+    GOMP_SPINCOUNT behind; a user's values are kept."""
     import subprocess
     import sys
 
@@ -523,7 +523,7 @@ def test_package_import_loads_no_threads_and_leaves_the_environment_as_it_was():
 import multiprocessing, os, sys
 import fs_lap_env
 from fs_lap_env._openmp import load_threads
-seen = [os.environ.get("GOMP_SPINCOUNT"), os.environ["OMP_WAIT_POLICY"]]
+seen = [os.environ.get("GOMP_SPINCOUNT"), os.environ.get("OMP_WAIT_POLICY")]
 multiprocessing.set_start_method("spawn")  # raises if the threading layer was loaded on import
 if hasattr(os, "fork"):
     pid = os.fork()
@@ -535,17 +535,17 @@ if hasattr(os, "fork"):
     assert os.waitstatus_to_exitcode(status) == 0, status
 load_threads()
 import numba
-seen += [os.environ.get("GOMP_SPINCOUNT"), numba.threading_layer() != ""]
+seen += [os.environ.get("GOMP_SPINCOUNT"), os.environ.get("OMP_WAIT_POLICY"), numba.threading_layer() != ""]
 print(*seen)
 """
     env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["None", "PASSIVE", "None", "True"]
+    assert out.stdout.split() == ["None", "None", "None", "None", "True"]
     user = {**env, "GOMP_SPINCOUNT": "0", "OMP_WAIT_POLICY": "ACTIVE"}
     out = subprocess.run([sys.executable, "-c", code], env=user, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["0", "ACTIVE", "0", "True"]
+    assert out.stdout.split() == ["0", "ACTIVE", "0", "ACTIVE", "True"]
 
 
 @settings(max_examples=15, deadline=None)

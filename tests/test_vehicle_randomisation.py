@@ -14,7 +14,7 @@ from fs_lap_env.envs.vector import FSLapVectorEnv
 from fs_lap_env.errors import InputError
 from fs_lap_env.models.track import load_track
 from fs_lap_env.models.vehicle import RANDOMISABLE, load_vehicle
-from fs_lap_env.sim.engine import LapConfig
+from fs_lap_env.sim.engine import LapConfig, lap_inputs
 from fs_lap_env.solvers.qss_grid import solve_qss
 
 RANGES = {"mass": 0.15, "cl_a": 0.3, "cd_a": 0.3, "mu": 0.1, "torque": 0.25}
@@ -165,8 +165,8 @@ def test_a_range_that_leaves_the_vehicles_physical_limits_is_refused_before_any_
     base = load_vehicle("ojaswat2020")
     light = base.model_copy(update={"mass_kg": 80.0, "corner_mass_kg": None})
     with pytest.raises(InputError, match="vehicle_randomisation.*physical ranges.*mass_kg"):
-        LapConfig(vehicle=light, vehicle_randomisation={"mass": 0.5})
-    LapConfig(vehicle=light, vehicle_randomisation={"mass": 0.3})  # 56 kg: allowed
+        lap_inputs(LapConfig(vehicle=light, vehicle_randomisation={"mass": 0.5}))
+    lap_inputs(LapConfig(vehicle=light, vehicle_randomisation={"mass": 0.3}))  # 56 kg: allowed
 
 
 def test_every_randomisable_parameter_moves_its_fields():

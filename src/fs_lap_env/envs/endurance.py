@@ -7,9 +7,8 @@ engine and kernel (``fs_lap_env.sim.endurance``; nothing of the physics is writt
 
 from __future__ import annotations
 
-from pathlib import Path
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,17 +19,11 @@ from gymnasium.vector.utils import batch_space
 
 from fs_lap_env.envs._sb3_base import BatchedSB3VecEnv
 from fs_lap_env.errors import InputError
-from fs_lap_env.models.track import Track
-from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import pedal_actions_f32
 from fs_lap_env.sim.endurance import EnduranceBatch, EnduranceConfig, EnduranceEngine, RunResult
+from fs_lap_env.sim.settings import takes_settings
 
-
-
-def _engine(arguments: dict[str, Any], unknown: dict[str, Any]) -> EnduranceEngine:
-    settings = {name: arguments[name] for name in EnduranceConfig.field_names()}
-    return EnduranceEngine(EnduranceConfig(**settings, **unknown))
 
 
 def _action_space(engine: EnduranceEngine) -> spaces.Box:
@@ -189,31 +182,11 @@ class FSEnduranceEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, render_mode: str | None = None, *,
-                 track: str | Path | Track = "fb2020_endurance",
-                 vehicle: str | Path | VehicleParams = "ojaswat2020",
-                 control: Literal["strategy", "pedal"] = "strategy",
-                 reward: Literal["time", "points"] = "time",
-                 laps: int | None = None,
-                 driver_change: bool = True,
-                 energy_kj: float | None = None,
-                 energy_fraction: float | None = None,
-                 fuel_l: float | None = None,
-                 battery_kwh: float | None = None,
-                 dt_s: float = 0.05,
-                 substeps: int = 2,
-                 dnf_penalty_s: float | None = None,
-                 energy_price_s_per_kj: float = 0.0,
-                 overspeed_weight: float = 2.0,
-                 overspeed_tolerance: float = 0.02,
-                 overspeed: Literal["terminate", "penalty"] = "terminate",
-                 action_gain: float = 1.0,
-                 time_limit_factor: float = 3.0,
-                 qss_resolution_m: float = 0.05,
-                 **unknown: Any):
+    @takes_settings(EnduranceConfig)
+    def __init__(self, render_mode: str | None = None, **settings: Any):
         if render_mode is not None:
             raise InputError("FSEndurance does not render; plot a run with `fs-lap endurance --plot`")
-        self.engine = _engine(locals(), unknown)
+        self.engine = EnduranceEngine(EnduranceConfig(**settings))
         self._batch = EnduranceBatch(self.engine, 1)
         low, high = self._batch.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -294,31 +267,11 @@ class FSEnduranceVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
-                 track: str | Path | Track = "fb2020_endurance",
-                 vehicle: str | Path | VehicleParams = "ojaswat2020",
-                 control: Literal["strategy", "pedal"] = "strategy",
-                 reward: Literal["time", "points"] = "time",
-                 laps: int | None = None,
-                 driver_change: bool = True,
-                 energy_kj: float | None = None,
-                 energy_fraction: float | None = None,
-                 fuel_l: float | None = None,
-                 battery_kwh: float | None = None,
-                 dt_s: float = 0.05,
-                 substeps: int = 2,
-                 dnf_penalty_s: float | None = None,
-                 energy_price_s_per_kj: float = 0.0,
-                 overspeed_weight: float = 2.0,
-                 overspeed_tolerance: float = 0.02,
-                 overspeed: Literal["terminate", "penalty"] = "terminate",
-                 action_gain: float = 1.0,
-                 time_limit_factor: float = 3.0,
-                 qss_resolution_m: float = 0.05,
-                 **unknown: Any):
+    @takes_settings(EnduranceConfig)
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **settings: Any):
         if render_mode is not None:
             raise InputError("FSEnduranceVectorEnv does not render")
-        self.engine = _engine(locals(), unknown)
+        self.engine = EnduranceEngine(EnduranceConfig(**settings))
         self._batch = EnduranceBatch(self.engine, num_envs)
         self.num_envs = num_envs
         low, high = self._batch.observation_bounds()
@@ -366,29 +319,9 @@ class FSEnduranceSB3VecEnv(BatchedSB3VecEnv):
     step; its last observation is in ``infos[i]["terminal_observation"]``, with
     ``TimeLimit.truncated``, ``is_success`` and the ``run`` summary."""
 
-    def __init__(self, num_envs: int = 16, seed: int | None = None, *,
-                 track: str | Path | Track = "fb2020_endurance",
-                 vehicle: str | Path | VehicleParams = "ojaswat2020",
-                 control: Literal["strategy", "pedal"] = "strategy",
-                 reward: Literal["time", "points"] = "time",
-                 laps: int | None = None,
-                 driver_change: bool = True,
-                 energy_kj: float | None = None,
-                 energy_fraction: float | None = None,
-                 fuel_l: float | None = None,
-                 battery_kwh: float | None = None,
-                 dt_s: float = 0.05,
-                 substeps: int = 2,
-                 dnf_penalty_s: float | None = None,
-                 energy_price_s_per_kj: float = 0.0,
-                 overspeed_weight: float = 2.0,
-                 overspeed_tolerance: float = 0.02,
-                 overspeed: Literal["terminate", "penalty"] = "terminate",
-                 action_gain: float = 1.0,
-                 time_limit_factor: float = 3.0,
-                 qss_resolution_m: float = 0.05,
-                 **unknown: Any):
-        self.engine = _engine(locals(), unknown)
+    @takes_settings(EnduranceConfig)
+    def __init__(self, num_envs: int = 16, seed: int | None = None, **settings: Any):
+        self.engine = EnduranceEngine(EnduranceConfig(**settings))
         self._batch = EnduranceBatch(self.engine, num_envs)
         low, high = self._batch.observation_bounds()
         self.render_mode = None

@@ -6,8 +6,7 @@ A thin adapter over ``fs_lap_env.sim.engine.LapEngine`` (one car).
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 from collections.abc import Sequence
 
 import gymnasium as gym
@@ -15,21 +14,9 @@ import numpy as np
 from gymnasium import spaces
 
 from fs_lap_env.errors import EpisodeOrderError, InputError
-from fs_lap_env.models.track import Track
-from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
-from fs_lap_env.sim.engine import (
-    DEFAULT_DT_S,
-    DEFAULT_PREVIEW_M,
-    DEFAULT_SUBSTEPS,
-    LapConfig,
-    LapEngine,
-    TrackKind,
-    lap_summary,
-    pedal_actions_f32,
-    scalar_action,
-)
-from fs_lap_env.sim.layout import SLIDE_LOSS
+from fs_lap_env.sim.engine import LapConfig, LapEngine, lap_summary, pedal_actions_f32, scalar_action
+from fs_lap_env.sim.settings import takes_settings
 from fs_lap_env.solvers.qss_grid import QSSResult
 
 
@@ -251,38 +238,9 @@ class FSLapEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
-    def __init__(self, render_mode: str | None = None, *,
-            track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
-            track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: TrackKind = "autocross",
-            vehicle: str | Path | VehicleParams = "ojaswat2020",
-            dt_s: float = DEFAULT_DT_S,
-            substeps: int = DEFAULT_SUBSTEPS,
-            start: Literal["standing", "flying"] | None = None,
-            laps: int = 1,
-            preview_m: Sequence[float] = DEFAULT_PREVIEW_M,
-            overspeed: Literal["terminate", "penalty"] = "terminate",
-            overspeed_tolerance: float = 0.02,
-            overspeed_weight: float = 2.0,
-            crash_penalty_s: float = 20.0,
-            progress_reward: Literal["qss_time", "distance"] = "qss_time",
-            observe_lap_fraction: bool = False,
-            privileged_qss: bool = False,
-            random_start: bool = False,
-            random_start_speed: tuple[float, float] = (0.5, 1.0),
-            time_limit_factor: float = 3.0,
-            stall_fraction: float = 0.0,
-            action_gain: float = 1.0,
-            slide_loss: float = SLIDE_LOSS,
-            qss_resolution_m: float = 0.05,
-            vehicle_randomisation: dict[str, float] | None = None,
-            observe_vehicle: bool = False,
-            braking_lookahead: bool = False,
-            throttle_lookahead: bool = False,
-            exact_braking_need: bool = False,
-            **unknown: Any
-            ):
-        self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
+    @takes_settings(LapConfig)
+    def __init__(self, render_mode: str | None = None, **settings: Any):
+        self.engine = LapEngine(LapConfig(**settings))
         e = self.engine
         low, high = e.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -454,41 +412,10 @@ class FSLapDiscreteEnv(FSLapEnv):
     Arguments as ``FSLapEnv`` plus ``levels`` (default 9 levels from −1 to 1).
     """
 
+    @takes_settings(LapConfig)
     def __init__(self, render_mode: str | None = None,
-                 levels: Sequence[float] = tuple(np.linspace(-1.0, 1.0, 9)), *,
-            track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
-            track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: TrackKind = "autocross",
-            vehicle: str | Path | VehicleParams = "ojaswat2020",
-            dt_s: float = DEFAULT_DT_S,
-            substeps: int = DEFAULT_SUBSTEPS,
-            start: Literal["standing", "flying"] | None = None,
-            laps: int = 1,
-            preview_m: Sequence[float] = DEFAULT_PREVIEW_M,
-            overspeed: Literal["terminate", "penalty"] = "terminate",
-            overspeed_tolerance: float = 0.02,
-            overspeed_weight: float = 2.0,
-            crash_penalty_s: float = 20.0,
-            progress_reward: Literal["qss_time", "distance"] = "qss_time",
-            observe_lap_fraction: bool = False,
-            privileged_qss: bool = False,
-            random_start: bool = False,
-            random_start_speed: tuple[float, float] = (0.5, 1.0),
-            time_limit_factor: float = 3.0,
-            stall_fraction: float = 0.0,
-            action_gain: float = 1.0,
-            slide_loss: float = SLIDE_LOSS,
-            qss_resolution_m: float = 0.05,
-            vehicle_randomisation: dict[str, float] | None = None,
-            observe_vehicle: bool = False,
-            braking_lookahead: bool = False,
-            throttle_lookahead: bool = False,
-            exact_braking_need: bool = False,
-            **unknown: Any
-            ):
-        arguments = locals()
-        config = {name: arguments[name] for name in LapConfig.field_names()}
-        super().__init__(render_mode=render_mode, **config, **unknown)
+                 levels: Sequence[float] = tuple(np.linspace(-1.0, 1.0, 9)), **settings: Any):
+        super().__init__(render_mode=render_mode, **settings)
         lv = np.asarray(levels, dtype=float)
         if lv.ndim != 1 or len(lv) < 2 or np.any(np.abs(lv) > 1) or not np.all(np.isfinite(lv)):
             raise InputError(f"FSLapDiscrete argument 'levels': {levels!r} must be ≥ 2 pedals in [−1, 1]")

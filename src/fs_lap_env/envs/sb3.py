@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any, Literal
-from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from fs_lap_env.envs._sb3_base import BatchedSB3VecEnv
-from fs_lap_env.models.track import Track
-from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim.batch import CarBatch
-from fs_lap_env.sim.engine import (DEFAULT_DT_S, DEFAULT_PREVIEW_M, DEFAULT_SUBSTEPS, LapConfig, LapEngine,
-                                  TrackKind)
-from fs_lap_env.sim.layout import SLIDE_LOSS
+from fs_lap_env.sim.engine import LapConfig, LapEngine
+from fs_lap_env.sim.settings import takes_settings
 
 
 
@@ -32,38 +27,9 @@ class FSLapSB3VecEnv(BatchedSB3VecEnv):
     truncation, ``is_success`` and the ``lap`` summary.
     """
 
-    def __init__(self, num_envs: int = 16, seed: int | None = None, *,
-            track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
-            track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: TrackKind = "autocross",
-            vehicle: str | Path | VehicleParams = "ojaswat2020",
-            dt_s: float = DEFAULT_DT_S,
-            substeps: int = DEFAULT_SUBSTEPS,
-            start: Literal["standing", "flying"] | None = None,
-            laps: int = 1,
-            preview_m: Sequence[float] = DEFAULT_PREVIEW_M,
-            overspeed: Literal["terminate", "penalty"] = "terminate",
-            overspeed_tolerance: float = 0.02,
-            overspeed_weight: float = 2.0,
-            crash_penalty_s: float = 20.0,
-            progress_reward: Literal["qss_time", "distance"] = "qss_time",
-            observe_lap_fraction: bool = False,
-            privileged_qss: bool = False,
-            random_start: bool = False,
-            random_start_speed: tuple[float, float] = (0.5, 1.0),
-            time_limit_factor: float = 3.0,
-            stall_fraction: float = 0.0,
-            action_gain: float = 1.0,
-            slide_loss: float = SLIDE_LOSS,
-            qss_resolution_m: float = 0.05,
-            vehicle_randomisation: dict[str, float] | None = None,
-            observe_vehicle: bool = False,
-            braking_lookahead: bool = False,
-            throttle_lookahead: bool = False,
-            exact_braking_need: bool = False,
-            **unknown: Any
-            ):
-        self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
+    @takes_settings(LapConfig)
+    def __init__(self, num_envs: int = 16, seed: int | None = None, **settings: Any):
+        self.engine = LapEngine(LapConfig(**settings))
         self._batch = CarBatch(self.engine, num_envs)
         low, high = self.engine.observation_bounds()
         obs_space = spaces.Box(low, high, dtype=np.float32)

@@ -8,8 +8,7 @@ and given the same actions.
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,21 +17,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fs_lap_env.errors import EpisodeOrderError, InputError
-from fs_lap_env.models.track import Track
-from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.batch import CarBatch, restarted_outputs
-from fs_lap_env.sim.engine import (
-    DEFAULT_DT_S,
-    DEFAULT_PREVIEW_M,
-    DEFAULT_SUBSTEPS,
-    LapConfig,
-    LapEngine,
-    TrackKind,
-    lap_summaries,
-    pedal_actions_f32,
-)
-from fs_lap_env.sim.layout import SLIDE_LOSS
+from fs_lap_env.sim.engine import LapConfig, LapEngine, lap_summaries, pedal_actions_f32
+from fs_lap_env.sim.settings import takes_settings
 
 _NO_MASK = np.zeros(0, dtype=np.bool_)  # (restarted_outputs: no lap summaries in this step)
 # (step unpacks the info rows in this order)
@@ -53,42 +41,12 @@ class FSLapVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
-    _cols_width = 0  # the info rows' width, layout.car_row_width(num_envs) (0: an env pickled without it)
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, *,
-            track: str | Path | Track | Sequence[str | Path | Track] = "fb2020_endurance",
-            track_seeds: tuple[int, int] = (0, 100_000),
-            track_kind: TrackKind = "autocross",
-            vehicle: str | Path | VehicleParams = "ojaswat2020",
-            dt_s: float = DEFAULT_DT_S,
-            substeps: int = DEFAULT_SUBSTEPS,
-            start: Literal["standing", "flying"] | None = None,
-            laps: int = 1,
-            preview_m: Sequence[float] = DEFAULT_PREVIEW_M,
-            overspeed: Literal["terminate", "penalty"] = "terminate",
-            overspeed_tolerance: float = 0.02,
-            overspeed_weight: float = 2.0,
-            crash_penalty_s: float = 20.0,
-            progress_reward: Literal["qss_time", "distance"] = "qss_time",
-            observe_lap_fraction: bool = False,
-            privileged_qss: bool = False,
-            random_start: bool = False,
-            random_start_speed: tuple[float, float] = (0.5, 1.0),
-            time_limit_factor: float = 3.0,
-            stall_fraction: float = 0.0,
-            action_gain: float = 1.0,
-            slide_loss: float = SLIDE_LOSS,
-            qss_resolution_m: float = 0.05,
-            vehicle_randomisation: dict[str, float] | None = None,
-            observe_vehicle: bool = False,
-            braking_lookahead: bool = False,
-            throttle_lookahead: bool = False,
-            exact_braking_need: bool = False,
-            **unknown: Any
-            ):
+    @takes_settings(LapConfig)
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **settings: Any):
         if render_mode is not None:
             raise InputError("FSLapVectorEnv does not render; render a single FSLapEnv instead")
-        self.engine = LapEngine(LapConfig.from_arguments(locals(), unknown))
+        self.engine = LapEngine(LapConfig(**settings))
         self._batch = CarBatch(self.engine, num_envs)
         self.num_envs = num_envs
         low, high = self.engine.observation_bounds()
@@ -120,7 +78,7 @@ class FSLapVectorEnv(VectorEnv):
         b = self._batch
         n = self.num_envs
         # written by the kernel (layout.INFO_*; rows padded, layout.car_row_width)
-        cols = np.empty((lay.N_INFO, self._cols_width or lay.car_row_width(n)))
+        cols = np.empty((lay.N_INFO, self._cols_width))
         terminated, truncated = b.step(actions, fresh=True, info_cols=cols)
         obs, rewards = b.obs, b.rewards
         info: dict[str, Any] = {}

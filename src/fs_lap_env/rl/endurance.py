@@ -14,6 +14,7 @@ import numpy as np
 
 from fs_lap_env.envs.endurance import FSEnduranceEnv
 from fs_lap_env.errors import InputError
+from fs_lap_env.rl.config import ENDURANCE_ENV_ID, is_endurance, validate_env_kwargs
 
 
 def run_endurance(env: FSEnduranceEnv, policy: Any) -> dict[str, Any]:
@@ -126,8 +127,6 @@ def ship_endurance_agent(run_dir: Path, dest: Path, config_path: Path) -> dict[s
 def load_endurance_agent(agent_dir: str | Path) -> tuple[Any, dict[str, Any]]:
     """A shipped endurance agent: (model, record); one-line ``InputError`` when it is not one."""
     d = Path(agent_dir)
-    from fs_lap_env.rl.training import is_endurance
-
     if not (d / "model.zip").is_file() or not (d / "record.json").is_file():
         raise InputError(f"{d}: not an agent folder (needs model.zip and record.json)")
     record = read_record_file(d / "record.json")
@@ -144,8 +143,6 @@ def load_endurance_agent(agent_dir: str | Path) -> tuple[Any, dict[str, Any]]:
 
 def read_record_file(path: Path) -> dict[str, Any]:
     """An endurance agent's ``record.json``, checked: JSON with valid ``eval_env_kwargs``."""
-    from fs_lap_env.rl.training import ENDURANCE_ENV_ID, validate_env_kwargs
-
     if not path.is_file():
         raise InputError(f"{path}: no record.json (the run did not finish)")
     try:

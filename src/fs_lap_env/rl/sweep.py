@@ -50,14 +50,8 @@ import yaml
 from fs_lap_env.errors import InputError
 from fs_lap_env.report.analysis import finite_json
 from fs_lap_env.rl.benchmark import iqm, stratified_bootstrap_ci
-from fs_lap_env.rl.training import (
-    OUR_KEYS,
-    PPO_KEYS,
-    ZOO_KEYS,
-    env_setting_names,
-    load_agent_config,
-    read_eval_history,
-)
+from fs_lap_env.rl.config import OUR_KEYS, PPO_KEYS, ZOO_KEYS, env_setting_names, load_agent_config
+from fs_lap_env.rl.training import read_eval_history
 
 MANIFEST = "sweep.json"
 CONFIGS_DIR = "configs"

@@ -34,10 +34,10 @@ import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
 from fs_lap_env import scoring
 from fs_lap_env.errors import InputError
@@ -53,7 +53,10 @@ from fs_lap_env.sim.controllers import (
     DRIVE_TIMEOUT,
     drive_strategy,
 )
-from fs_lap_env.sim.engine import DEFAULT_PREVIEW_M, LapConfig, LapEngine, as_actions
+from fs_lap_env.sim.engine import (DEFAULT_DT_S, DEFAULT_PREVIEW_M, DEFAULT_SUBSTEPS, DT_MAX_S, DT_MIN_S,
+                                   LAPS_MAX, SUBSTEP_MAX_S, SUBSTEPS_MAX, TIME_LIMIT_FACTOR_MAX, LapConfig,
+                                   LapEngine, as_actions)
+from fs_lap_env.sim.settings import StrictSettings, setting
 from fs_lap_env.solvers.energy import EnergyOptimalResult, pareto_front, solve_energy_optimal
 from fs_lap_env.solvers.qss_grid import QSSResult, solve_qss
 
@@ -99,78 +102,52 @@ def unrolled_track(track: Track, laps: int) -> Track:
 
 _Number = Annotated[float, Field(allow_inf_nan=False)]
 
-ALLOWED = {
-    "track": "a shipped closed track name, a track file path or a Track",
-    "vehicle": "a preset name, a vehicle YAML path or a VehicleParams",
-    "control": "'strategy' or 'pedal'",
-    "reward": "'time' or 'points'",
-    "laps": "None (22 km over the lap length) or an integer 1…100",
-    "driver_change": "True or False",
-    "energy_kj": "None or a number > 0 kJ of traction energy at the wheel for the whole run",
-    "energy_fraction": "None or a number 0 < fraction ≤ 2 (× the flat-out run's traction energy)",
-    "fuel_l": "None or a number > 0 litres (combustion cars)",
-    "battery_kwh": "None or a number > 0 kWh (electric cars)",
-    "dt_s": "a number 0.001 ≤ dt_s ≤ 0.2 s, with dt_s / substeps ≤ 0.1 s",
-    "substeps": "an integer 1…100",
-    "dnf_penalty_s": "None (0.45 × the flat-out time) or a number 0 ≤ penalty ≤ 1e6 s",
-    "energy_price_s_per_kj": "a number 0 ≤ price ≤ 10 s/kJ (0: no energy-pace shaping)",
-    "overspeed_weight": "a number 0 ≤ weight ≤ 1000 s per m/s (pedal control)",
-    "overspeed_tolerance": "a number 0 ≤ tolerance ≤ 0.5 (pedal control)",
-    "overspeed": "'terminate' or 'penalty' (pedal control, as FSLap)",
-    "action_gain": "a number 1 ≤ gain ≤ 10 (pedal control, as FSLap)",
-    "time_limit_factor": "a number 1 < factor ≤ 100 (× the flat-out time)",
-    "qss_resolution_m": "a number 0.001 ≤ resolution ≤ 10 m",
-}
 
-
-class EnduranceConfig(BaseModel):
+class EnduranceConfig(StrictSettings):
     """Everything that defines an FSEndurance task (the env's constructor arguments), validated.
 
     The energy budget is one of ``energy_kj`` (traction energy at the wheel, SPEC §8),
     ``energy_fraction`` (of the flat-out run's), ``fuel_l`` or ``battery_kwh`` (at the source,
     converted through the vehicle's energy source, ``models/energy_source``); none given: 85 % of
-    the flat-out energy. Bad values raise ``InputError`` with one line naming the argument.
+    the flat-out energy. Bad values raise ``InputError`` with one line naming the argument (the
+    strict base ``sim.settings.StrictSettings``, as ``LapConfig``); ``EnduranceEngine`` loads the
+    track and the vehicle and checks what needs them (a closed course, the budget's kind).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, arbitrary_types_allowed=True)
+    label: ClassVar[str] = "FSEndurance"
 
-    track: str | Path | Track = "fb2020_endurance"
-    vehicle: str | Path | VehicleParams = "ojaswat2020"
-    control: Literal["strategy", "pedal"] = "strategy"
-    reward: Literal["time", "points"] = "time"
-    laps: int | None = Field(None, ge=1, le=100)
-    driver_change: bool = True
-    energy_kj: _Number | None = Field(None, gt=0.0)
-    energy_fraction: _Number | None = Field(None, gt=0.0, le=2.0)
-    fuel_l: _Number | None = Field(None, gt=0.0)
-    battery_kwh: _Number | None = Field(None, gt=0.0)
-    dt_s: _Number = Field(0.05, ge=0.001, le=0.2)
-    substeps: int = Field(2, ge=1, le=100)
-    dnf_penalty_s: _Number | None = Field(None, ge=0.0, le=1e6)
-    energy_price_s_per_kj: _Number = Field(0.0, ge=0.0, le=10.0)
-    overspeed_weight: _Number = Field(2.0, ge=0.0, le=1000.0)
-    overspeed_tolerance: _Number = Field(0.02, ge=0.0, le=0.5)
-    overspeed: Literal["terminate", "penalty"] = "terminate"
-    action_gain: _Number = Field(1.0, ge=1.0, le=10.0)
-    time_limit_factor: _Number = Field(3.0, gt=1.0, le=100.0)
-    qss_resolution_m: _Number = Field(0.05, ge=0.001, le=10.0)
-
-    def __init__(self, **settings: Any):
-        try:
-            super().__init__(**settings)
-        except ValidationError as exc:
-            raise InputError(_error_line(exc, settings)) from None
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(cls.model_fields)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _plain_python(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in data.items()}
-        return data
+    track: str | Path | Track = setting("fb2020_endurance", "the course (closed)",
+                                        words="a shipped closed track name, a track file path or a Track")
+    vehicle: str | Path | VehicleParams = setting(
+        "ojaswat2020", "preset name, YAML path or VehicleParams",
+        words="a preset name, a vehicle YAML path or a VehicleParams")
+    control: Literal["strategy", "pedal"] = setting("strategy", "lift points per braking zone, or the pedal")
+    reward: Literal["time", "points"] = setting("time", "per-step seconds, or the FS points at the end")
+    laps: int | None = setting(None, "laps of the run", none="22 km over the lap length", ge=1, le=LAPS_MAX)
+    driver_change: bool = setting(True, "stop for the driver change at half distance")
+    energy_kj: _Number | None = setting(None, "traction energy budget at the wheel for the whole run",
+                                        unit="kJ", gt=0.0)
+    energy_fraction: _Number | None = setting(None, "budget as a fraction of the flat-out traction energy",
+                                              unit="(× the flat-out run's traction energy)", gt=0.0, le=2.0)
+    fuel_l: _Number | None = setting(None, "fuel budget (combustion cars)", unit="litres", gt=0.0)
+    battery_kwh: _Number | None = setting(None, "battery budget (electric cars)", unit="kWh", gt=0.0)
+    dt_s: _Number = setting(DEFAULT_DT_S, "control time step", unit="s", ge=DT_MIN_S, le=DT_MAX_S,
+                            rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
+    substeps: int = setting(DEFAULT_SUBSTEPS, "integration sub-steps per control step", ge=1, le=SUBSTEPS_MAX,
+                            rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
+    dnf_penalty_s: _Number | None = setting(None, "penalty of a DNF", none="0.45 × the flat-out time",
+                                            unit="s", ge=0.0, le=1e6)
+    energy_price_s_per_kj: _Number = setting(0.0, "energy-pace shaping price (0: off)", unit="s/kJ",
+                                             ge=0.0, le=10.0)
+    overspeed_weight: _Number = setting(2.0, "penalty per m/s of excess (pedal control)", unit="s per m/s",
+                                        ge=0.0, le=1000.0)
+    overspeed_tolerance: _Number = setting(0.02, "relative excess that ends the run (pedal control)",
+                                           unit="(relative)", ge=0.0, le=0.5)
+    overspeed: Literal["terminate", "penalty"] = setting("terminate", "as FSLap (pedal control)")
+    action_gain: _Number = setting(1.0, "pedal = clip(gain × action, −1, 1) (pedal control)", ge=1.0, le=10.0)
+    time_limit_factor: _Number = setting(3.0, "truncation at this × the flat-out time",
+                                         unit="(× the flat-out time)", gt=1.0, le=TIME_LIMIT_FACTOR_MAX)
+    qss_resolution_m: _Number = setting(0.05, "QSS grid spacing", unit="m", ge=0.001, le=10.0)
 
     @model_validator(mode="after")
     def _rules(self) -> "EnduranceConfig":
@@ -178,36 +155,34 @@ class EnduranceConfig(BaseModel):
         given = [n for n in names if getattr(self, n) is not None]
         if len(given) > 1:
             raise ValueError(f"FSEndurance arguments {', '.join(given)}: give at most one energy budget")
-        if self.dt_s / self.substeps > 0.1:
+        if self.dt_s / self.substeps > SUBSTEP_MAX_S:
             raise ValueError(f"FSEndurance arguments 'dt_s' / 'substeps' = {self.dt_s} / {self.substeps}: "
-                             f"the sub-step is longer than 0.1 s (allowed: {ALLOWED['dt_s']})")
-        kind = load_vehicle(self.vehicle).energy_source.kind
-        if self.fuel_l is not None and kind != "combustion":
-            raise ValueError(f"FSEndurance argument 'fuel_l': the vehicle is {kind}; "
-                             "give battery_kwh or energy_kj")
-        if self.battery_kwh is not None and kind != "electric":
-            raise ValueError(f"FSEndurance argument 'battery_kwh': the vehicle is {kind}; "
-                             "give fuel_l or energy_kj")
-        if not load_track(self.track).closed:
-            raise ValueError(f"FSEndurance argument 'track': {self.track!r} is an open run; the endurance "
-                             "needs a closed course")
+                             f"the sub-step is longer than {SUBSTEP_MAX_S} s "
+                             f"(allowed: {self.allowed('dt_s')})")
         return self
 
 
-def _error_line(exc: ValidationError, settings: dict[str, Any]) -> str:
-    parts = []
-    for err in exc.errors():
-        loc = err.get("loc", ())
-        field = str(loc[0]) if loc else ""
-        if err.get("type") == "extra_forbidden":
-            allowed = ", ".join(EnduranceConfig.model_fields)
-            parts.append(f"FSEndurance argument '{field}' is unknown (allowed: {allowed})")
-        elif field in ALLOWED:
-            parts.append(f"FSEndurance argument '{field}': {settings.get(field)!r} is not allowed "
-                         f"({ALLOWED[field]})")
-        else:
-            parts.append(str(err.get("msg", "invalid")).removeprefix("Value error, "))
-    return "; ".join(dict.fromkeys(parts))
+#: What every EnduranceConfig setting allows, in words, as its errors state it (generated from the fields).
+ALLOWED = EnduranceConfig.allowed_settings()
+
+
+def endurance_inputs(config: EnduranceConfig) -> tuple[Track, VehicleParams]:
+    """The course and the vehicle of an endurance task, loaded, with the rules that need them checked
+    (a closed course; ``fuel_l`` for a combustion car, ``battery_kwh`` for an electric one): one-line
+    ``InputError`` otherwise. Nothing is solved."""
+    vehicle = load_vehicle(config.vehicle)
+    kind = vehicle.energy_source.kind
+    if config.fuel_l is not None and kind != "combustion":
+        raise InputError(f"FSEndurance argument 'fuel_l': the vehicle is {kind}; "
+                         "give battery_kwh or energy_kj")
+    if config.battery_kwh is not None and kind != "electric":
+        raise InputError(f"FSEndurance argument 'battery_kwh': the vehicle is {kind}; "
+                         "give fuel_l or energy_kj")
+    track = load_track(config.track)
+    if not track.closed:
+        raise InputError(f"FSEndurance argument 'track': {config.track!r} is an open run; the endurance "
+                         "needs a closed course")
+    return track, vehicle
 
 
 @dataclass(frozen=True)
@@ -250,8 +225,7 @@ class EnduranceEngine:
 
     def __init__(self, config: EnduranceConfig):
         self.config = config
-        base = load_track(config.track)
-        self.vehicle: VehicleParams = load_vehicle(config.vehicle)
+        base, self.vehicle = endurance_inputs(config)
         self.base_track = base
         L = base.length_m
         self.lap_length_m = L

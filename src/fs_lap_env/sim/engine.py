@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 from collections.abc import Sequence
 
 import numba
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from fs_lap_env.errors import InputError, format_pydantic_error
 from fs_lap_env.models.track import Track, load_track
@@ -28,8 +28,8 @@ from fs_lap_env.sim.choice import KernelChoice
 from fs_lap_env.sim.controllers import capped_reference_pedals
 from fs_lap_env.sim.observe import observe_cars_tabled
 from fs_lap_env.sim.packing import PackedTracks, TrackEntry, prepare_track, track_digest
-from fs_lap_env.sim.packing import piece_grid  # noqa: F401  (re-exported: its old home)
 from fs_lap_env.sim.reset import start_rows
+from fs_lap_env.sim.settings import StrictSettings, setting
 from fs_lap_env.sim.step import (LANE_MIN_CARS, PARALLEL_MIN_CARS, step_cars, step_cars_threaded,
                                   step_cars_per_car)
 from fs_lap_env.sim.summary import N_FLAGS, ROW_OVERSPEED_STEPS, SUMMARY_KEYS, summary_rows
@@ -57,167 +57,105 @@ VARIATION_MAX = 0.5  # largest relative range of a randomised vehicle parameter
 #: ``track_kind``'s values: a generator kind (``track_gen.KINDS``) or a mix of them (``generated_kind``).
 TrackKind = Literal["autocross", "endurance", "open", "mixed", "mixed_open"]
 
-# The allowed values of every LapConfig field, as its errors state them.
-ALLOWED = {
-    "track": ("a shipped track name, a track file path, a Track, 'generated' (a new generated track "
-              "each reset) or a list of 1…100000 names / paths / Tracks (a pool)"),
-    "track_seeds": f"two integers (low, high), 0 ≤ low < high ≤ {TRACK_SEED_MAX}: generated-track seeds "
-                   "[low, high)",
-    "track_kind": "'autocross', 'endurance', 'open', 'mixed' or 'mixed_open' (generated tracks; mixed: "
-                  "even seeds autocross, odd seeds endurance; mixed_open: seed % 3 = 0 autocross, 1 "
-                  "endurance, 2 open)",
-    "vehicle": "a preset name, a vehicle YAML path or a VehicleParams",
-    "dt_s": f"a number {DT_MIN_S} ≤ dt_s ≤ {DT_MAX_S} s, with dt_s / substeps ≤ {SUBSTEP_MAX_S} s",
-    "substeps": f"an integer 1…{SUBSTEPS_MAX} (not a bool), with dt_s / substeps ≤ {SUBSTEP_MAX_S} s",
-    "start": "'standing', 'flying' or None (the track's default)",
-    "laps": f"an integer 1…{LAPS_MAX} (not a bool); 1 on an open track",
-    "preview_m": f"1…{PREVIEW_MAX_POINTS} increasing numbers 0 < d ≤ {PREVIEW_MAX_M:g} m",
-    "overspeed": "'terminate' or 'penalty'",
-    "overspeed_tolerance": "a number 0 ≤ tolerance ≤ 0.5 (relative)",
-    "overspeed_weight": "a number 0 ≤ weight ≤ 1000 s per m/s",
-    "crash_penalty_s": "a number 0 ≤ penalty ≤ 1e6 s",
-    "progress_reward": "'qss_time' or 'distance'",
-    "observe_lap_fraction": "True or False",
-    "privileged_qss": "True or False",
-    "random_start": "True or False",
-    "random_start_speed": "two numbers (low, high), 0 ≤ low ≤ high ≤ 1.5 (× QSS speed)",
-    "time_limit_factor": f"a number 1 < factor ≤ {TIME_LIMIT_FACTOR_MAX:g} (× QSS lap time)",
-    "stall_fraction": "a number 0 ≤ fraction < 1 (× QSS speed; 0 turns it off)",
-    "action_gain": "a number 1 ≤ gain ≤ 10",
-    "slide_loss": "a number 0 ≤ loss ≤ 10 (× the excess)",
-    "qss_resolution_m": "a number 0.001 ≤ resolution ≤ 10 m",
-    "vehicle_randomisation": (f"None or a mapping of parameter → relative range r, 0 ≤ r ≤ {VARIATION_MAX} "
-                              f"(each episode draws a factor in [1 − r, 1 + r]); parameters: "
-                              f"{', '.join(RANDOMISABLE)}"),
-    "observe_vehicle": "True or False (True needs vehicle_randomisation)",
-    "braking_lookahead": "True or False",
-    "throttle_lookahead": "True or False",
-    "exact_braking_need": "True or False",
-}
-
 _Number = Annotated[float, Field(allow_inf_nan=False)]
 
 
-class LapConfig(BaseModel):
+class LapConfig(StrictSettings):
     """Everything that defines an FSLap task (the env's constructor arguments), validated.
 
-    Unknown keys are refused with the allowed ones; types are strict (no bool for a number, no
-    string numbers; lists are accepted for the two tuple fields); every number has a range
-    (``ALLOWED``), and the cross-field rules (sub-step length, laps on an open track) are
-    checked, all before any QSS solve. Any violation raises ``InputError`` with one line naming
-    each bad field and what it allows. ``LapConfig(**settings)`` validates env settings read from
-    a file (e.g. a training YAML's ``env_kwargs``).
+    A ``StrictSettings`` (``sim.settings``): unknown keys are refused with the allowed ones; types
+    are strict (no bool for a number, no string numbers; lists are accepted for the tuple fields);
+    every number has a range (``LapConfig.allowed(name)``, the text ``ALLOWED`` collects), and the
+    rules across fields (sub-step length, preview order, the pairs' order, pools) are checked, all
+    before any QSS solve. Any violation raises ``InputError`` with one line naming each bad field
+    and what it allows. ``LapConfig(**settings)`` validates env settings read from a file (e.g. a
+    training YAML's ``env_kwargs``). The config holds the names, files or objects the user gave;
+    ``LapEngine`` (``lap_inputs``) loads the tracks and the vehicle and checks what needs them (laps
+    on an open track, randomisation within the car's physical ranges).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, arbitrary_types_allowed=True)
+    label: ClassVar[str] = "FSLap"
 
-    track: str | Path | Track | tuple[str | Path | Track, ...] = "fb2020_endurance"
-    vehicle: str | Path | VehicleParams = "ojaswat2020"
-    dt_s: _Number = Field(DEFAULT_DT_S, ge=DT_MIN_S, le=DT_MAX_S)
-    substeps: int = Field(DEFAULT_SUBSTEPS, ge=1, le=SUBSTEPS_MAX)
-    start: Literal["standing", "flying"] | None = None
-    laps: int = Field(1, ge=1, le=LAPS_MAX)
-    preview_m: tuple[_Number, ...] = Field(DEFAULT_PREVIEW_M, min_length=1, max_length=PREVIEW_MAX_POINTS)
-    overspeed: Literal["terminate", "penalty"] = "terminate"
-    overspeed_tolerance: _Number = Field(0.02, ge=0.0, le=0.5)
-    overspeed_weight: _Number = Field(2.0, ge=0.0, le=1000.0)
-    crash_penalty_s: _Number = Field(20.0, ge=0.0, le=1e6)
-    progress_reward: Literal["qss_time", "distance"] = "qss_time"
-    observe_lap_fraction: bool = False
-    privileged_qss: bool = False
-    random_start: bool = False
-    random_start_speed: tuple[_Number, _Number] = (0.5, 1.0)
-    time_limit_factor: _Number = Field(3.0, gt=1.0, le=TIME_LIMIT_FACTOR_MAX)
-    stall_fraction: _Number = Field(0.0, ge=0.0, lt=1.0)
-    action_gain: _Number = Field(1.0, ge=1.0, le=10.0)
-    slide_loss: _Number = Field(lay.SLIDE_LOSS, ge=0.0, le=10.0)
-    qss_resolution_m: _Number = Field(0.05, ge=0.001, le=10.0)
-    track_seeds: tuple[int, int] = (0, 100_000)
-    track_kind: TrackKind = "autocross"
-    vehicle_randomisation: dict[str, _Number] | None = None
-    observe_vehicle: bool = False
-    braking_lookahead: bool = False
-    throttle_lookahead: bool = False
-    exact_braking_need: bool = False
-
-    _track: Track | None = PrivateAttr(None)
-    _tracks: list = PrivateAttr(default_factory=list)
-    _vehicle: VehicleParams | None = PrivateAttr(None)
-
-    def __init__(self, **settings: Any):
-        try:
-            super().__init__(**settings)
-        except ValidationError as exc:
-            raise InputError(_config_error_line(exc, settings)) from None
-
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        """The allowed keys, in declaration order."""
-        return tuple(cls.model_fields)
-
-    @classmethod
-    def from_arguments(cls, arguments: dict[str, Any], unknown: dict[str, Any]) -> "LapConfig":
-        """The config of an env constructor's explicit arguments (``locals()``) plus its ``**unknown``
-        keywords (refused with the allowed names)."""
-        return cls(**{name: arguments[name] for name in cls.model_fields}, **unknown)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _plain_python(cls, data: Any) -> Any:
-        """NumPy scalars as Python numbers; lists and arrays for the tuple fields as tuples."""
-        if not isinstance(data, dict):
-            return data
-        out = {}
-        for key, value in data.items():
-            if isinstance(value, np.generic):
-                value = value.item()
-            if key in ("preview_m", "random_start_speed", "track_seeds", "track") \
-                    and isinstance(value, (list, np.ndarray)):
-                value = tuple(v.item() if isinstance(v, np.generic) else v for v in value)
-            if key == "vehicle_randomisation" and isinstance(value, dict):
-                value = {k: v.item() if isinstance(v, np.generic) else v for k, v in value.items()}
-            out[key] = value
-        return out
+    track: str | Path | Track | tuple[str | Path | Track, ...] = setting(
+        "fb2020_endurance", "a shipped name, file or Track; a list (a pool); or 'generated'",
+        words="a shipped track name, a track file path, a Track, 'generated' (a new generated track "
+              f"each reset) or a list of 1…{POOL_MAX} names / paths / Tracks (a pool)")
+    vehicle: str | Path | VehicleParams = setting(
+        "ojaswat2020", "preset name, YAML path or VehicleParams",
+        words="a preset name, a vehicle YAML path or a VehicleParams")
+    dt_s: _Number = setting(DEFAULT_DT_S, "control time step", unit="s", ge=DT_MIN_S, le=DT_MAX_S,
+                            rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
+    substeps: int = setting(DEFAULT_SUBSTEPS, "integration sub-steps per control step", ge=1, le=SUBSTEPS_MAX,
+                            rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
+    start: Literal["standing", "flying"] | None = setting(
+        None, "'flying' (periodic) or 'standing'; None: the track's", none="the track's default")
+    laps: int = setting(1, "laps per episode", ge=1, le=LAPS_MAX, rule="1 on an open track")
+    preview_m: tuple[_Number, ...] = setting(
+        DEFAULT_PREVIEW_M, "preview distances ahead [m]", min_length=1, max_length=PREVIEW_MAX_POINTS,
+        rule=f"increasing, 0 < d ≤ {PREVIEW_MAX_M:g} m")
+    overspeed: Literal["terminate", "penalty"] = setting(
+        "terminate", "'terminate' beyond the tolerance, or 'penalty' only")
+    overspeed_tolerance: _Number = setting(0.02, "relative excess over the cap that ends the episode",
+                                           unit="(relative)", ge=0.0, le=0.5)
+    overspeed_weight: _Number = setting(2.0, "penalty per m/s of excess, per step", unit="s per m/s",
+                                        ge=0.0, le=1000.0)
+    crash_penalty_s: _Number = setting(20.0, "penalty for leaving the track", unit="s", ge=0.0, le=1e6)
+    progress_reward: Literal["qss_time", "distance"] = setting("qss_time", "the progress part's measure")
+    observe_lap_fraction: bool = setting(False, "append s / L to the observation")
+    privileged_qss: bool = setting(False, "append the QSS speed (privileged)")
+    random_start: bool = setting(False, "uniform start position and speed")
+    random_start_speed: tuple[_Number, _Number] = setting(
+        (0.5, 1.0), "start speed range × the QSS speed", rule="0 ≤ low ≤ high ≤ 1.5 (× QSS speed)")
+    time_limit_factor: _Number = setting(3.0, "truncation at this × the QSS time of the run",
+                                         unit="(× QSS lap time)", gt=1.0, le=TIME_LIMIT_FACTOR_MAX)
+    stall_fraction: _Number = setting(0.0, "end the episode (as leaving the track) below this × QSS speed",
+                                      unit="(× QSS speed; 0 turns it off)", ge=0.0, lt=1.0)
+    action_gain: _Number = setting(1.0, "pedal = clip(gain × action, −1, 1)", ge=1.0, le=10.0)
+    slide_loss: _Number = setting(lay.SLIDE_LOSS, "a slide ends this × the excess below the cap",
+                                  unit="(× the excess)", ge=0.0, le=10.0)
+    qss_resolution_m: _Number = setting(0.05, "QSS grid spacing", unit="m", ge=0.001, le=10.0)
+    track_seeds: tuple[int, int] = setting(
+        (0, 100_000), "generated-track seeds [low, high)",
+        rule=f"0 ≤ low < high ≤ {TRACK_SEED_MAX}: generated-track seeds [low, high)")
+    track_kind: TrackKind = setting(
+        "autocross", "the generated tracks' kind",
+        rule="for generated tracks (mixed: even seeds autocross, odd seeds endurance; mixed_open: seed % 3 "
+             "= 0 autocross, 1 endurance, 2 open)")
+    vehicle_randomisation: dict[str, _Number] | None = setting(
+        None, "{parameter: relative range r} varied per episode",
+        words=f"None or a mapping of parameter → relative range r, 0 ≤ r ≤ {VARIATION_MAX} (each episode "
+              f"draws a factor in [1 − r, 1 + r]); parameters: {', '.join(RANDOMISABLE)}")
+    observe_vehicle: bool = setting(False, "append the episode's vehicle factors",
+                                    rule="True needs vehicle_randomisation")
+    braking_lookahead: bool = setting(False, "append the braking need one control step ahead")
+    throttle_lookahead: bool = setting(False, "append the braking need after one full-throttle step")
+    exact_braking_need: bool = setting(False, "braking needs by a straight's full-braking distance")
 
     @model_validator(mode="after")
     def _cross_field_rules(self) -> "LapConfig":
         if self.dt_s / self.substeps > SUBSTEP_MAX_S:
             raise ValueError(f"FSLap arguments 'dt_s' / 'substeps' = {self.dt_s} / {self.substeps}: "
-                             f"the sub-step is longer than {SUBSTEP_MAX_S} s (allowed: {ALLOWED['dt_s']})")
+                             f"the sub-step is longer than {SUBSTEP_MAX_S} s "
+                             f"(allowed: {self.allowed('dt_s')})")
         prev = self.preview_m
         if not (prev[0] > 0.0 and prev[-1] <= PREVIEW_MAX_M and all(b > a for a, b in zip(prev, prev[1:]))):
-            raise ValueError(f"FSLap argument 'preview_m': {prev!r} is not allowed ({ALLOWED['preview_m']})")
+            raise self.refuse("preview_m", prev)
         lo, hi = self.random_start_speed
         if not (0.0 <= lo <= hi <= 1.5):
-            raise ValueError(f"FSLap argument 'random_start_speed': {self.random_start_speed!r} is not "
-                             f"allowed ({ALLOWED['random_start_speed']})")
+            raise self.refuse("random_start_speed", self.random_start_speed)
         lo_seed, hi_seed = self.track_seeds
         if not (0 <= lo_seed < hi_seed <= TRACK_SEED_MAX):
-            raise ValueError(f"FSLap argument 'track_seeds': {self.track_seeds!r} is not allowed "
-                             f"({ALLOWED['track_seeds']})")
+            raise self.refuse("track_seeds", self.track_seeds)
         if isinstance(self.track, tuple):
             if not 1 <= len(self.track) <= POOL_MAX:
-                raise ValueError(f"FSLap argument 'track': a pool of {len(self.track)} tracks is not allowed "
-                                 f"({ALLOWED['track']})")
-            if any(t == GENERATED for t in self.track):
+                raise self.refuse("track", self.track, f"a pool of {len(self.track)} tracks is not allowed")
+            if any(isinstance(t, str) and t == GENERATED for t in self.track):
                 raise ValueError("FSLap argument 'track': 'generated' cannot be a pool member "
                                  "(give track='generated' with track_seeds, or a list of tracks)")
-            tracks = [load_track(t) for t in self.track]
-        elif self.track == GENERATED:
-            tracks = []  # drawn at each reset
-        else:
-            tracks = [load_track(self.track)]
-        for track in tracks:
-            if not track.closed and self.laps != 1:
-                raise ValueError(f"FSLap argument 'laps': {self.laps} is not allowed (track {track.name} is "
-                                 "an open run: laps must be 1)")
-        self._tracks = tracks
-        self._track = tracks[0] if tracks else None
-        self._vehicle = load_vehicle(self.vehicle)
-        self._check_randomisation(self._vehicle)
+        self._check_randomisation()
         return self
 
-    def _check_randomisation(self, vehicle: VehicleParams) -> None:
+    def _check_randomisation(self) -> None:
         ranges = self.vehicle_randomisation
         if self.observe_vehicle and not ranges:
             raise ValueError("FSLap argument 'observe_vehicle': True needs vehicle_randomisation (there is "
@@ -229,16 +167,7 @@ class LapConfig(BaseModel):
         if unknown or bad or not ranges:
             what = (f"unknown parameter(s) {unknown}" if unknown
                     else f"range {', '.join(bad)}" if bad else "empty")
-            raise ValueError(f"FSLap argument 'vehicle_randomisation': {what} is not allowed "
-                             f"({ALLOWED['vehicle_randomisation']})")
-        for sign in (-1.0, 1.0):  # every field is monotone in its factor: the extremes bound all variants
-            try:
-                vehicle.varied({k: 1.0 + sign * r for k, r in ranges.items()})
-            except ValidationError as exc:
-                side = "+" if sign > 0 else "−"
-                raise ValueError(f"FSLap argument 'vehicle_randomisation': {ranges!r} takes vehicle "
-                                 f"{vehicle.name} outside its physical ranges at factors 1 {side} r "
-                                 f"({format_pydantic_error(exc, vehicle.name)})") from None
+            raise self.refuse("vehicle_randomisation", ranges, f"{what} is not allowed")
 
     @property
     def randomised(self) -> tuple[tuple[str, float], ...]:
@@ -251,40 +180,36 @@ class LapConfig(BaseModel):
         """True when every reset draws a new generated track (``track="generated"``)."""
         return isinstance(self.track, str) and self.track == GENERATED
 
-    def loaded_tracks(self) -> list[Track]:
-        """The pool's tracks, loaded once at validation (empty for ``track="generated"``)."""
-        return list(self._tracks)
 
-    def loaded_track(self) -> Track:
-        """The (first) track, loaded once at validation; for ``track="generated"`` the track of the
-        first seed of ``track_seeds``."""
-        if self._track is not None:
-            return self._track
-        if self.generated:
-            return generate_track(self.track_seeds[0], generated_kind(self.track_seeds[0], self.track_kind))
-        return load_track(self.track[0] if isinstance(self.track, tuple) else self.track)
-
-    def loaded_vehicle(self) -> VehicleParams:
-        """The vehicle, loaded once at validation."""
-        return self._vehicle if self._vehicle is not None else load_vehicle(self.vehicle)
+#: What every LapConfig setting allows, in words, as its errors state it (generated from the fields).
+ALLOWED = LapConfig.allowed_settings()
 
 
-def _config_error_line(exc: ValidationError, settings: dict[str, Any]) -> str:
-    """One line for a LapConfig ``ValidationError``: each bad field, its value and what it allows."""
-    parts = []
-    for err in exc.errors():
-        loc = err.get("loc", ())
-        field = str(loc[0]) if loc else ""
-        if err.get("type") == "extra_forbidden":
-            allowed = ", ".join(LapConfig.model_fields)
-            parts.append(f"FSLap argument '{field}' is unknown (allowed: {allowed})")
-        elif field in ALLOWED:
-            value = settings.get(field)
-            parts.append(f"FSLap argument '{field}': {value!r} is not allowed ({ALLOWED[field]})")
-        else:  # a cross-field rule or a bad track / vehicle: its own message
-            msg = str(err.get("msg", "invalid"))
-            parts.append(msg.removeprefix("Value error, "))
-    return "; ".join(dict.fromkeys(parts))
+def lap_inputs(config: LapConfig) -> tuple[list[Track], VehicleParams]:
+    """The task's tracks (the pool's, loaded; empty for ``track="generated"``) and its vehicle, with
+    the rules that need them checked (laps on an open track; a randomisation range that keeps the
+    car within its physical ranges): one-line ``InputError`` otherwise. No QSS is solved."""
+    if isinstance(config.track, tuple):
+        tracks = [load_track(t) for t in config.track]
+    elif config.generated:
+        tracks = []  # drawn at each reset
+    else:
+        tracks = [load_track(config.track)]
+    for track in tracks:
+        if not track.closed and config.laps != 1:
+            raise InputError(f"FSLap argument 'laps': {config.laps} is not allowed (track {track.name} is "
+                             "an open run: laps must be 1)")
+    vehicle = load_vehicle(config.vehicle)
+    ranges = config.vehicle_randomisation
+    for sign in (-1.0, 1.0) if ranges else ():  # each field is monotone in its factor: the extremes bound all
+        try:
+            vehicle.varied({k: 1.0 + sign * r for k, r in ranges.items()})
+        except ValidationError as exc:
+            side = "+" if sign > 0 else "−"
+            raise InputError(f"FSLap argument 'vehicle_randomisation': {ranges!r} takes vehicle "
+                             f"{vehicle.name} outside its physical ranges at factors 1 {side} r "
+                             f"({format_pydantic_error(exc, vehicle.name)})") from None
+    return tracks, vehicle
 
 
 def generated_kind(seed: int, track_kind: str) -> str:
@@ -317,7 +242,7 @@ class LapEngine:
 
     def __init__(self, config: LapConfig):
         self.config = config
-        self.vehicle: VehicleParams = config.loaded_vehicle()
+        tracks, self.vehicle = lap_inputs(config)
         self.generated = config.generated
         self.preview_m = np.asarray(config.preview_m, dtype=float)
         self.v_scale = float(self.vehicle.top_speed())
@@ -332,7 +257,7 @@ class LapEngine:
             self.layout = PackedTracks([first], spare=True, **tables)
             self.layout.permanent.clear()  # generated entries are dropped once no car drives on them
         else:
-            self.pool = [self._entry(t) for t in config.loaded_tracks()]
+            self.pool = [self._entry(t) for t in tracks]
             # (randomised: the cars' variant entries come and go beside the pool's)
             self.layout = PackedTracks(self.pool, spare=bool(self.randomised), **tables)
             first = self.pool[0]
@@ -730,8 +655,7 @@ class LapEngine:
         """The step kernel's scratch rows for n cars (it allocates nothing) and spare info columns,
         ``layout.car_row_width(n)`` wide."""
         bufs = self._work_buf
-        # (an engine pickled by older code holds (work, cols), or rows from before a row was added)
-        if bufs is not None and len(bufs) == 3 and bufs[2] == n and bufs[0].shape[0] == lay.N_WORK:
+        if bufs is not None and bufs[2] == n:
             return bufs[0], bufs[1]
         width = lay.car_row_width(n)
         work, cols = np.empty((lay.N_WORK, width)), np.empty((lay.N_INFO, width))
