@@ -10,7 +10,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "fs_lap_env"
 # bottom to top; top-level modules (_openmp, errors, scoring, tracks data …) sit on the floor given here
-FLOORS = ["_gymnasium", "_openmp", "errors", "models", "solvers", "scoring", "report", "sim", "envs", "rl", "cli"]
+FLOORS = ["_gymnasium", "_openmp", "errors", "models", "solvers", "scoring", "report", "sim", "envs", "rl",
+          "cli"]
 FRONT_ENDS = {"lap", "vector", "sb3", "endurance"}
 
 

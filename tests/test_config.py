@@ -254,3 +254,17 @@ def test_gym_make_passes_settings_through_the_one_declaration():
     with pytest.raises(InputError, match="'overspeeed' is unknown"):
         gym.make("FSLap-v0", track="skidpad", overspeeed="penalty")
     env.close()
+
+
+def test_the_env_manuals_settings_table_is_the_configs():
+    """The docstrings' argument tables are generated from the same declaration (one row a setting,
+    its default, meaning and allowed values), so help() cannot drift from the config."""
+    from fs_lap_env.envs.endurance import FSEnduranceEnv
+
+    for env_cls, config in ((FSLapEnv, LapConfig), (FSEnduranceEnv, EnduranceConfig)):
+        doc = env_cls.__doc__
+        assert "<settings table>" not in doc
+        for name in config.field_names():
+            row = next(line.strip() for line in doc.splitlines() if line.strip().startswith(f"| {name} |"))
+            assert row.endswith(f"| {config.meaning(name)} | {config.allowed(name)} |"), row
+    assert '| render_mode | None | "rgb_array" or "human" | |' in FSLapEnv.__doc__

@@ -22,7 +22,7 @@ from fs_lap_env.errors import InputError
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import pedal_actions_f32
 from fs_lap_env.sim.endurance import EnduranceBatch, EnduranceConfig, EnduranceEngine, RunResult
-from fs_lap_env.sim.settings import takes_settings
+from fs_lap_env.sim.settings import document_settings, takes_settings
 
 
 
@@ -144,25 +144,7 @@ class FSEnduranceEnv(gym.Env):
 
     ```
 
-    | Argument | Default | Meaning |
-    |---|---|---|
-    | track | "fb2020_endurance" | a closed course: shipped name, file path or Track |
-    | vehicle | "ojaswat2020" | preset name, YAML path or VehicleParams |
-    | control | "strategy" | "strategy" (a decision per braking zone) or "pedal" |
-    | reward | "time" | "time" (hard energy limit, DNF penalty) or "points" (FS points at the end) |
-    | laps | None | None: 22 km over the lap length, rounded to the nearest lap (fb2020: 22); or 1 … 100 |
-    | driver_change | True | stop at half distance (laps // 2), restart from rest; the stop is not scored |
-    | energy_kj | None | the run's traction-energy budget at the wheel [kJ] |
-    | energy_fraction | None | budget as a fraction of the flat-out run's energy (none given: 0.85) |
-    | fuel_l | None | budget as fuel [l] (combustion cars; via the tank-to-wheel efficiency) |
-    | battery_kwh | None | budget as accumulator energy [kWh] (electric; drive efficiency, no regen credit) |
-    | dt_s, substeps | 0.05, 2 | control step [s] and sub-steps (as FSLap) |
-    | dnf_penalty_s | None | the DNF penalty [s] (None: 0.45 × the flat-out time) |
-    | energy_price_s_per_kj | 0.0 | p of the pace shaping [s/kJ], 0 … 10 (0: off) |
-    | overspeed_weight, overspeed_tolerance | 2.0, 0.02 | as FSLap (pedal control) |
-    | overspeed, action_gain | "terminate", 1.0 | as FSLap (pedal control) |
-    | time_limit_factor | 3.0 | truncation at this × the flat-out time |
-    | qss_resolution_m | 0.05 | QSS grid [m] |
+    <settings table>
 
     Bad arguments raise ``InputError`` with one line naming the argument and what it allows.
 
@@ -180,6 +162,7 @@ class FSEnduranceEnv(gym.Env):
       are unchanged; strategy times measured before are up to that much slower).
     """
 
+    __doc__ = document_settings(__doc__, EnduranceConfig)
     metadata = {"render_modes": []}
 
     @takes_settings(EnduranceConfig)

@@ -16,7 +16,7 @@ from gymnasium import spaces
 from fs_lap_env.errors import EpisodeOrderError, InputError
 from fs_lap_env.sim import layout as lay
 from fs_lap_env.sim.engine import LapConfig, LapEngine, lap_summary, pedal_actions_f32, scalar_action
-from fs_lap_env.sim.settings import takes_settings
+from fs_lap_env.sim.settings import document_settings, takes_settings
 from fs_lap_env.solvers.qss_grid import QSSResult
 
 
@@ -174,38 +174,7 @@ class FSLapEnv(gym.Env):
 
     ```
 
-    | Argument | Default | Meaning |
-    |---|---|---|
-    | track | "fb2020_endurance" | a shipped name, file or Track; a list (a pool); or "generated" |
-    | track_seeds | (0, 100000) | generated-track seeds [low, high) (training 0…99 999) |
-    | track_kind | "autocross" | "autocross", "endurance", "open" (not FS: long straights), "mixed" |
-    |  |  | (even seeds autocross), "mixed_open" (seed % 3: autocross, endurance, open) |
-    | vehicle | "ojaswat2020" | preset name, YAML path or VehicleParams |
-    | dt_s | 0.05 | control time step, 0.001 … 0.2 s, with dt_s / substeps ≤ 0.1 s |
-    | substeps | 2 | integration sub-steps per control step, an integer 1 … 100 |
-    | start | track's | "flying" (periodic) or "standing" |
-    | laps | 1 | laps per episode, an integer 1 … 100 (1 on an open track) |
-    | preview_m | 2.5 … 150 (16) | 1 … 64 increasing preview distances, 0 < d ≤ 1000 m |
-    | overspeed | "terminate" | "terminate" beyond the tolerance, or "penalty" only |
-    | overspeed_tolerance | 0.02 | relative excess that ends the episode, 0 … 0.5 |
-    | overspeed_weight | 2.0 | penalty [s per m/s of excess, per step], 0 … 1000 |
-    | crash_penalty_s | 20.0 | penalty for leaving the track [s], 0 … 1e6 |
-    | progress_reward | "qss_time" | "qss_time" or "distance" |
-    | observe_lap_fraction | False | append s / L |
-    | privileged_qss | False | append the QSS speed (privileged) |
-    | random_start | False | uniform start position and speed |
-    | random_start_speed | (0.5, 1.0) | start speed range × QSS speed |
-    | time_limit_factor | 3.0 | truncation at this × QSS lap time, 1 < factor ≤ 100 |
-    | action_gain | 1.0 | pedal = clip(gain × action, −1, 1); > 1 makes ±1 easier to reach |
-    | slide_loss | 2.0 | a slide ends this × the excess below the cap (0 is a training aid) |
-    | stall_fraction | 0.0 | end the episode (as leaving the track) when v < this × QSS speed; 0: off |
-    | qss_resolution_m | 0.05 | QSS grid spacing [m], 0.001 … 10 |
-    | vehicle_randomisation | None | {parameter: relative range r} varied per episode (see above) |
-    | observe_vehicle | False | append the episode's vehicle factors (needs vehicle_randomisation) |
-    | braking_lookahead | False | append the braking need one control step ahead |
-    | throttle_lookahead | False | append the braking need after one full-throttle step |
-    | exact_braking_need | False | braking needs by a straight's full-braking distance (a⁻ rises with v) |
-    | render_mode | None | "rgb_array" or "human" |
+    <settings table>
 
     The arguments are ``fs_lap_env.sim.engine.LapConfig``'s fields, validated before any QSS
     solve: an unknown name, a wrong type (a bool or a string for a number) or a value out of
@@ -236,6 +205,7 @@ class FSLapEnv(gym.Env):
       must already brake fully) and 1 is then the braking envelope of a straight.
     """
 
+    __doc__ = document_settings(__doc__, LapConfig, (("render_mode", "None", '"rgb_array" or "human"'),))
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
     @takes_settings(LapConfig)

@@ -116,35 +116,43 @@ class EnduranceConfig(StrictSettings):
 
     label: ClassVar[str] = "FSEndurance"
 
-    track: str | Path | Track = setting("fb2020_endurance", "the course (closed)",
+    track: str | Path | Track = setting("fb2020_endurance", "a closed course",
                                         words="a shipped closed track name, a track file path or a Track")
     vehicle: str | Path | VehicleParams = setting(
-        "ojaswat2020", "preset name, YAML path or VehicleParams",
+        "ojaswat2020", "the car",
         words="a preset name, a vehicle YAML path or a VehicleParams")
-    control: Literal["strategy", "pedal"] = setting("strategy", "lift points per braking zone, or the pedal")
-    reward: Literal["time", "points"] = setting("time", "per-step seconds, or the FS points at the end")
-    laps: int | None = setting(None, "laps of the run", none="22 km over the lap length", ge=1, le=LAPS_MAX)
-    driver_change: bool = setting(True, "stop for the driver change at half distance")
-    energy_kj: _Number | None = setting(None, "traction energy budget at the wheel for the whole run",
+    control: Literal["strategy", "pedal"] = setting(
+        "strategy", "'strategy' (a decision per braking zone) or 'pedal'")
+    reward: Literal["time", "points"] = setting(
+        "time", "'time' (hard energy limit, DNF penalty) or 'points' (FS points at the end)")
+    laps: int | None = setting(None, "laps of the run (fb2020: 22)", ge=1, le=LAPS_MAX,
+                               none="22 km over the lap length, rounded to the nearest lap")
+    driver_change: bool = setting(
+        True, "stop at half distance (laps // 2), restart from rest; the stop is not scored")
+    energy_kj: _Number | None = setting(None, "the run's traction-energy budget at the wheel",
                                         unit="kJ", gt=0.0)
-    energy_fraction: _Number | None = setting(None, "budget as a fraction of the flat-out traction energy",
-                                              unit="(× the flat-out run's traction energy)", gt=0.0, le=2.0)
-    fuel_l: _Number | None = setting(None, "fuel budget (combustion cars)", unit="litres", gt=0.0)
-    battery_kwh: _Number | None = setting(None, "battery budget (electric cars)", unit="kWh", gt=0.0)
-    dt_s: _Number = setting(DEFAULT_DT_S, "control time step", unit="s", ge=DT_MIN_S, le=DT_MAX_S,
+    energy_fraction: _Number | None = setting(
+        None, "budget as a fraction of the flat-out run's energy (none given: 0.85)",
+        unit="(× the flat-out run's traction energy)", gt=0.0, le=2.0)
+    fuel_l: _Number | None = setting(
+        None, "budget as fuel (combustion cars; via the tank-to-wheel efficiency)", unit="litres", gt=0.0)
+    battery_kwh: _Number | None = setting(
+        None, "budget as accumulator energy (electric; drive efficiency, no regen credit)", unit="kWh",
+        gt=0.0)
+    dt_s: _Number = setting(DEFAULT_DT_S, "control time step (as FSLap)", unit="s", ge=DT_MIN_S, le=DT_MAX_S,
                             rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
-    substeps: int = setting(DEFAULT_SUBSTEPS, "integration sub-steps per control step", ge=1, le=SUBSTEPS_MAX,
-                            rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
-    dnf_penalty_s: _Number | None = setting(None, "penalty of a DNF", none="0.45 × the flat-out time",
+    substeps: int = setting(DEFAULT_SUBSTEPS, "integration sub-steps per control step (as FSLap)", ge=1,
+                            le=SUBSTEPS_MAX, rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
+    dnf_penalty_s: _Number | None = setting(None, "the DNF penalty", none="0.45 × the flat-out time",
                                             unit="s", ge=0.0, le=1e6)
-    energy_price_s_per_kj: _Number = setting(0.0, "energy-pace shaping price (0: off)", unit="s/kJ",
+    energy_price_s_per_kj: _Number = setting(0.0, "p of the energy-pace shaping (0: off)", unit="s/kJ",
                                              ge=0.0, le=10.0)
-    overspeed_weight: _Number = setting(2.0, "penalty per m/s of excess (pedal control)", unit="s per m/s",
+    overspeed_weight: _Number = setting(2.0, "as FSLap (pedal control)", unit="s per m/s",
                                         ge=0.0, le=1000.0)
-    overspeed_tolerance: _Number = setting(0.02, "relative excess that ends the run (pedal control)",
+    overspeed_tolerance: _Number = setting(0.02, "as FSLap (pedal control)",
                                            unit="(relative)", ge=0.0, le=0.5)
     overspeed: Literal["terminate", "penalty"] = setting("terminate", "as FSLap (pedal control)")
-    action_gain: _Number = setting(1.0, "pedal = clip(gain × action, −1, 1) (pedal control)", ge=1.0, le=10.0)
+    action_gain: _Number = setting(1.0, "as FSLap (pedal control)", ge=1.0, le=10.0)
     time_limit_factor: _Number = setting(3.0, "truncation at this × the flat-out time",
                                          unit="(× the flat-out time)", gt=1.0, le=TIME_LIMIT_FACTOR_MAX)
     qss_resolution_m: _Number = setting(0.05, "QSS grid spacing", unit="m", ge=0.001, le=10.0)

@@ -77,48 +77,52 @@ class LapConfig(StrictSettings):
     label: ClassVar[str] = "FSLap"
 
     track: str | Path | Track | tuple[str | Path | Track, ...] = setting(
-        "fb2020_endurance", "a shipped name, file or Track; a list (a pool); or 'generated'",
+        "fb2020_endurance", "the track; a list of them: a pool drawn from at each reset; 'generated': a new "
+        "FS-rule track from track_seeds at each reset",
         words="a shipped track name, a track file path, a Track, 'generated' (a new generated track "
               f"each reset) or a list of 1…{POOL_MAX} names / paths / Tracks (a pool)")
     vehicle: str | Path | VehicleParams = setting(
-        "ojaswat2020", "preset name, YAML path or VehicleParams",
+        "ojaswat2020", "the car",
         words="a preset name, a vehicle YAML path or a VehicleParams")
     dt_s: _Number = setting(DEFAULT_DT_S, "control time step", unit="s", ge=DT_MIN_S, le=DT_MAX_S,
                             rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
     substeps: int = setting(DEFAULT_SUBSTEPS, "integration sub-steps per control step", ge=1, le=SUBSTEPS_MAX,
                             rule=f"with dt_s / substeps ≤ {SUBSTEP_MAX_S} s")
     start: Literal["standing", "flying"] | None = setting(
-        None, "'flying' (periodic) or 'standing'; None: the track's", none="the track's default")
+        None, "'flying' (periodic) or 'standing' start", none="the track's default")
     laps: int = setting(1, "laps per episode", ge=1, le=LAPS_MAX, rule="1 on an open track")
     preview_m: tuple[_Number, ...] = setting(
-        DEFAULT_PREVIEW_M, "preview distances ahead [m]", min_length=1, max_length=PREVIEW_MAX_POINTS,
+        DEFAULT_PREVIEW_M, "the preview: lowest cap in each interval up to these distances ahead [m]",
+        min_length=1, max_length=PREVIEW_MAX_POINTS,
         rule=f"increasing, 0 < d ≤ {PREVIEW_MAX_M:g} m")
     overspeed: Literal["terminate", "penalty"] = setting(
-        "terminate", "'terminate' beyond the tolerance, or 'penalty' only")
+        "terminate", "'terminate': leaving the track beyond the tolerance; 'penalty' only")
     overspeed_tolerance: _Number = setting(0.02, "relative excess over the cap that ends the episode",
                                            unit="(relative)", ge=0.0, le=0.5)
-    overspeed_weight: _Number = setting(2.0, "penalty per m/s of excess, per step", unit="s per m/s",
-                                        ge=0.0, le=1000.0)
+    overspeed_weight: _Number = setting(2.0, "overspeed penalty per m/s of excess, per step",
+                                        unit="s per m/s", ge=0.0, le=1000.0)
     crash_penalty_s: _Number = setting(20.0, "penalty for leaving the track", unit="s", ge=0.0, le=1e6)
-    progress_reward: Literal["qss_time", "distance"] = setting("qss_time", "the progress part's measure")
-    observe_lap_fraction: bool = setting(False, "append s / L to the observation")
+    progress_reward: Literal["qss_time", "distance"] = setting(
+        "qss_time", "the progress part: the QSS time or the distance covered")
+    observe_lap_fraction: bool = setting(False, "append the lap fraction s / L")
     privileged_qss: bool = setting(False, "append the QSS speed (privileged)")
     random_start: bool = setting(False, "uniform start position and speed")
     random_start_speed: tuple[_Number, _Number] = setting(
-        (0.5, 1.0), "start speed range × the QSS speed", rule="0 ≤ low ≤ high ≤ 1.5 (× QSS speed)")
+        (0.5, 1.0), "random start speed range × the QSS speed", rule="0 ≤ low ≤ high ≤ 1.5 (× QSS speed)")
     time_limit_factor: _Number = setting(3.0, "truncation at this × the QSS time of the run",
                                          unit="(× QSS lap time)", gt=1.0, le=TIME_LIMIT_FACTOR_MAX)
     stall_fraction: _Number = setting(0.0, "end the episode (as leaving the track) below this × QSS speed",
                                       unit="(× QSS speed; 0 turns it off)", ge=0.0, lt=1.0)
     action_gain: _Number = setting(1.0, "pedal = clip(gain × action, −1, 1)", ge=1.0, le=10.0)
-    slide_loss: _Number = setting(lay.SLIDE_LOSS, "a slide ends this × the excess below the cap",
-                                  unit="(× the excess)", ge=0.0, le=10.0)
+    slide_loss: _Number = setting(
+        lay.SLIDE_LOSS, "a slide ends this × the excess below the cap (0: a training aid)",
+        unit="(× the excess)", ge=0.0, le=10.0)
     qss_resolution_m: _Number = setting(0.05, "QSS grid spacing", unit="m", ge=0.001, le=10.0)
     track_seeds: tuple[int, int] = setting(
-        (0, 100_000), "generated-track seeds [low, high)",
-        rule=f"0 ≤ low < high ≤ {TRACK_SEED_MAX}: generated-track seeds [low, high)")
+        (0, 100_000), "generated-track seeds [low, high) (training 0…99 999)",
+        rule=f"0 ≤ low < high ≤ {TRACK_SEED_MAX}")
     track_kind: TrackKind = setting(
-        "autocross", "the generated tracks' kind",
+        "autocross", "the generated tracks' layout ('open': not FS, long straights)",
         rule="for generated tracks (mixed: even seeds autocross, odd seeds endurance; mixed_open: seed % 3 "
              "= 0 autocross, 1 endurance, 2 open)")
     vehicle_randomisation: dict[str, _Number] | None = setting(
@@ -129,7 +133,8 @@ class LapConfig(StrictSettings):
                                     rule="True needs vehicle_randomisation")
     braking_lookahead: bool = setting(False, "append the braking need one control step ahead")
     throttle_lookahead: bool = setting(False, "append the braking need after one full-throttle step")
-    exact_braking_need: bool = setting(False, "braking needs by a straight's full-braking distance")
+    exact_braking_need: bool = setting(
+        False, "braking needs by a straight's full-braking distance (a⁻ rises with v)")
 
     @model_validator(mode="after")
     def _cross_field_rules(self) -> "LapConfig":

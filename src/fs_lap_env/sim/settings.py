@@ -160,6 +160,15 @@ def _accepts_tuple(tp: Any) -> bool:
             and any(_accepts_tuple(a) for a in typing.get_args(tp)))
 
 
+def _default_text(value: Any) -> str:
+    """A default as the settings table shows it: strings quoted, long tuples by their ends."""
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, tuple) and len(value) > 4:
+        return f"{value[0]:g} … {value[-1]:g} ({len(value)})"
+    return repr(value)
+
+
 def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
@@ -219,6 +228,16 @@ class StrictSettings(BaseModel):
                 for name, field in cls.model_fields.items()]
 
     @classmethod
+    def settings_table(cls, extra_rows: tuple[tuple[str, str, str], ...] = ()) -> list[str]:
+        """The settings as a Markdown table (Argument, Default, Meaning, Allowed), one row per field
+        in declaration order, then ``extra_rows`` (name, default, meaning) of a front end's own."""
+        rows = ["| Argument | Default | Meaning | Allowed |", "|---|---|---|---|"]
+        rows += [f"| {name} | {_default_text(field.default)} | {field.description or ''} | "
+                 f"{cls.allowed(name)} |" for name, field in cls.model_fields.items()]
+        rows += [f"| {name} | {default} | {meaning} | |" for name, default, meaning in extra_rows]
+        return rows
+
+    @classmethod
     def refuse(cls, name: str, value: Any, why: str = "") -> InputError:
         """The one-line error for a bad value of setting ``name`` (``why``: what is wrong, if more
         than the value itself)."""
@@ -259,6 +278,25 @@ class StrictSettings(BaseModel):
                 value = {k: _plain(v) for k, v in value.items()}
             out[key] = value
         return out
+
+
+#: the line of a docstring that ``document_settings`` replaces with the settings table
+SETTINGS_TABLE_MARK = "<settings table>"
+
+
+def document_settings(doc: str | None, config: type[StrictSettings],
+                      extra_rows: tuple[tuple[str, str, str], ...] = ()) -> str | None:
+    """``doc`` with its ``SETTINGS_TABLE_MARK`` line replaced by ``config.settings_table(extra_rows)``,
+    indented as the mark was (``doc`` unchanged without the mark; None under ``python -OO``)."""
+    if doc is None:
+        return None
+    lines = doc.split("\n")
+    for k, line in enumerate(lines):
+        if line.strip() == SETTINGS_TABLE_MARK:
+            indent = line[:len(line) - len(line.lstrip())]
+            lines[k:k + 1] = [indent + row for row in config.settings_table(extra_rows)]
+            break
+    return "\n".join(lines)
 
 
 def takes_settings(config: type[StrictSettings]) -> Callable[[_Init], _Init]:
