@@ -264,7 +264,8 @@ def test_the_env_manuals_settings_table_is_the_configs():
     for env_cls, config in ((FSLapEnv, LapConfig), (FSEnduranceEnv, EnduranceConfig)):
         doc = env_cls.__doc__
         assert "<settings table>" not in doc
+        table = doc[doc.index("| Argument | Default | Meaning | Allowed |"):].split("\n\n")[0].splitlines()
         for name in config.field_names():
-            row = next(line.strip() for line in doc.splitlines() if line.strip().startswith(f"| {name} |"))
+            row = next(line.strip() for line in table if line.strip().startswith(f"| {name} |"))
             assert row.endswith(f"| {config.meaning(name)} | {config.allowed(name)} |"), row
     assert '| render_mode | None | "rgb_array" or "human" | |' in FSLapEnv.__doc__
