@@ -269,3 +269,18 @@ def test_the_env_manuals_settings_table_is_the_configs():
             row = next(line.strip() for line in table if line.strip().startswith(f"| {name} |"))
             assert row.endswith(f"| {config.meaning(name)} | {config.allowed(name)} |"), row
     assert '| render_mode | None | "rgb_array" or "human" | |' in FSLapEnv.__doc__
+
+
+def test_the_endurance_fronts_show_their_settings_too():
+    from fs_lap_env.envs.endurance import FSEnduranceEnv, FSEnduranceSB3VecEnv, FSEnduranceVectorEnv
+
+    own = {FSEnduranceEnv: ["render_mode"], FSEnduranceVectorEnv: ["num_envs", "render_mode"],
+           FSEnduranceSB3VecEnv: ["num_envs", "seed"]}
+    for cls, names in own.items():
+        params = inspect.signature(cls).parameters
+        assert list(params) == names + list(EnduranceConfig.field_names()), cls.__name__
+        for name, field in EnduranceConfig.model_fields.items():
+            assert params[name].kind is inspect.Parameter.KEYWORD_ONLY
+            assert params[name].default == field.default
+        with pytest.raises(InputError, match="FSEndurance argument 'banana' is unknown"):
+            cls(banana=1)
