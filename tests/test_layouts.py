@@ -14,7 +14,7 @@ from conftest import assert_one_line, circle_xy, write
 from fs_lap_env.cli.main import main as cli_main
 from fs_lap_env.errors import InputError
 from fs_lap_env.models import cones
-from fs_lap_env.models.track import load_track, track_from_centreline, track_from_segments
+from fs_lap_env.models.track import load_cone_file, load_track, track_from_centreline, track_from_segments
 from fs_lap_env.models.track_gen import generate_layout, sample_centreline, write_track
 from fs_lap_env.report.analysis import compare_lap
 from fs_lap_env.solvers.qss_grid import lap_time, solve_qss
@@ -138,7 +138,7 @@ def test_cone_map_recovers_centre_line_and_widths(tmp_path, segments):
     truth, yml, csv_path = _cone_files(tmp_path, segments, "map")
     for path in (yml, csv_path):
         data = yaml.safe_load(path.read_text()) if path.suffix == ".yaml" else None
-        line, track = cones.load_cone_file(path, data)
+        line, track = load_cone_file(path, data)
         assert _distance_to(line.xy_m, truth).max() < CENTRE_TOL_M
         assert np.abs(line.w_left_m - HALF_WIDTH_M).max() < WIDTH_TOL_M
         assert np.abs(line.w_right_m - HALF_WIDTH_M).max() < WIDTH_TOL_M

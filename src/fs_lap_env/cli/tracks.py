@@ -83,7 +83,7 @@ def cmd_generate(args) -> int:
 def cmd_import(args) -> int:
     from fs_lap_env.errors import InputError
     from fs_lap_env.models import cones
-    from fs_lap_env.models.track import _read_mapping, track_from_segments
+    from fs_lap_env.models.track import _read_mapping, load_cone_file, track_from_segments
     from fs_lap_env.models.track_gen import write_track
 
     src = Path(args.file)
@@ -93,12 +93,12 @@ def cmd_import(args) -> int:
         data = _read_mapping(src)
         if not cones.is_cone_mapping(data):
             raise InputError(f"{src}: not a cone map (no 'cones_left' / 'cones_right' lists)")
-        line, track = cones.load_cone_file(src, data)
+        line, track = load_cone_file(src, data)
     elif src.suffix == ".csv":
         if not cones.is_cone_csv(src):
             raise InputError(f"{src}: not a cone map (expected rows tag,x,y with tags blue, yellow, orange, "
                              "big_orange)")
-        line, track = cones.load_cone_file(src)
+        line, track = load_cone_file(src)
     else:
         raise InputError(f"{src}: unknown cone map extension '{src.suffix}' (use .yaml, .yml or .csv)")
     out = Path(args.out)

@@ -317,28 +317,6 @@ def centreline_from_cones(cones: ConeMap, where: str) -> ConeCentreline:
     return ConeCentreline(mid, 0.5 * width, 0.5 * width, cones)
 
 
-def track_from_cone_map(cones: ConeMap, name: str, where: str):
-    """A closed :class:`~fs_lap_env.models.track.Track` from a cone map."""
-    from fs_lap_env.models.track import track_from_centreline
-
-    line = centreline_from_cones(cones, where)
-    return track_from_centreline(name, line.xy_m, closed=True, ds_m=PIECE_DS_M, smoothing_m=SMOOTHING_M,
-                                 source=cones.source, origin=where)
-
-
-def load_cone_file(path: Path, data: dict | None = None) -> tuple[ConeCentreline, object]:
-    """(centre line with widths, Track) from a cone CSV, or a cone YAML whose parsed mapping is ``data``."""
-    from fs_lap_env.models.track import track_from_centreline
-
-    cones = cone_map_from_mapping(data, str(path)) if data is not None else read_cone_csv(path)
-    cones = ConeMap(cones.left, cones.right, cones.start_cones, cones.ordered, cones.start_xy,
-                    f"cone map {path.name}")
-    line = centreline_from_cones(cones, str(path))
-    track = track_from_centreline(path.stem, line.xy_m, closed=True, ds_m=PIECE_DS_M,
-                                  smoothing_m=SMOOTHING_M, source=cones.source, origin=str(path))
-    return line, track
-
-
 def place_cones(xy_m: np.ndarray, half_width_m: float, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Left and right cones (each (m, 2) [m], in driving order) every ~``spacing_m`` along the
     edges ``half_width_m`` either side of a closed, densely sampled centre line ``xy_m`` (for

@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from fs_lap_env._resources import data_dir
 from fs_lap_env.errors import InputError, format_pydantic_error
+from fs_lap_env.models import cones
 from fs_lap_env.models._yaml import safe_load as yaml_safe_load
 
 StartMode = Literal["standing", "flying"]
@@ -769,14 +770,24 @@ def load_track(name_or_path: str | Path | Track) -> Track:
 @lru_cache(maxsize=32)
 def _load_track_file(resolved: str, mtime_ns: int, shown: str) -> Track:
     """Parse a track file (cached by path and modification time)."""
-    from fs_lap_env.models import cones
-
     path = Path(shown)
     if path.suffix == ".csv":
         if cones.is_cone_csv(path):
-            return cones.load_cone_file(path)[1]
+            return load_cone_file(path)[1]
         return load_centreline_file(path)
     data = _read_mapping(path)
     if cones.is_cone_mapping(data):
-        return cones.load_cone_file(path, data)[1]
+        return load_cone_file(path, data)[1]
     return load_segment_file(path)
+
+
+def load_cone_file(path: Path, data: dict | None = None) -> tuple[cones.ConeCentreline, Track]:
+    """(centre line with widths, Track) from a cone CSV, or a cone YAML whose parsed mapping is ``data``
+    (the cone logic is :mod:`fs_lap_env.models.cones`; the Track is built here, as any centre line)."""
+    cone_map = cones.cone_map_from_mapping(data, str(path)) if data is not None else cones.read_cone_csv(path)
+    cone_map = cones.ConeMap(cone_map.left, cone_map.right, cone_map.start_cones, cone_map.ordered,
+                             cone_map.start_xy, f"cone map {path.name}")
+    line = cones.centreline_from_cones(cone_map, str(path))
+    track = track_from_centreline(path.stem, line.xy_m, closed=True, ds_m=cones.PIECE_DS_M,
+                                  smoothing_m=cones.SMOOTHING_M, source=cone_map.source, origin=str(path))
+    return line, track
