@@ -18,6 +18,7 @@ from fs_lap_env.errors import EpisodeOrderError, InputError
 from fs_lap_env.models.track import Track
 from fs_lap_env.models.vehicle import VehicleParams
 from fs_lap_env.sim import layout as lay
+from fs_lap_env.sim import schema
 from fs_lap_env.sim.engine import (
     DEFAULT_DT_S,
     DEFAULT_PREVIEW_M,
@@ -39,8 +40,9 @@ _ST_PIECE, _ST_P0 = lay.ST_PIECE, lay.ST_P0
 _FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 _ST_HEAD = max(_ST_START, _ST_TRAV, _ST_V, _ST_T, _ST_POS, _ST_PIECE) + 1  # the step reads columns < this
 _OUT_EXCESS, _OUT_FINISHED, _OUT_CRASHED = lay.OUT_EXCESS, lay.OUT_FINISHED, lay.OUT_CRASHED
-_OUT_R0 = lay.OUT_R_PROGRESS
-_PART0, _PART1, _PART2, _PART3 = lay.REWARD_PARTS  # (four parts: the literal in FSLapEnv._info)
+_OUT_R0 = lay.OUT_R0
+_PART_NAMES = lay.REWARD_PARTS
+_OUT_R1 = lay.OUT_R0 + lay.N_REWARD  # the reward parts are the outputs [_OUT_R0, _OUT_R1)
 
 
 class FSLapEnv(gym.Env):
@@ -63,24 +65,7 @@ class FSLapEnv(gym.Env):
 
     ## Observation Space
 
-    `Box(float32)` of 5 + len(preview_m) (+1 with ``observe_lap_fraction``, +1 with
-    ``privileged_qss``, + one per randomised vehicle parameter with ``observe_vehicle``, +1 with
-    ``braking_lookahead``, +1 with ``throttle_lookahead``); speeds are
-    divided by the (base) car's top speed v_top:
-
-    | Num | Observation | Min | Max |
-    |-----|-------------|-----|-----|
-    | 0 | speed v / v_top | 0 | 2 |
-    | 1 | corner cap here v_lim / v_top (flat out reads 1.5) | 0 | 1.5 |
-    | 2 | margin to the cap 10 (v_lim − v) / v_lim, clipped (−0.1: 1 % over the cap) | −1 | 1 |
-    | 3 | braking need: max over caps ahead of (v² − v_lim²) / (2 d a⁻(v)), 1 = brake fully now (†) | 0 | 3 |
-    | 4 | gear / number of gears | 0 | 1 |
-    | 5… | preview: lowest cap in each interval (d_{k−1}, d_k] ahead, d = preview_m | 0 | 1.5 |
-    | opt | lap fraction s / L (``observe_lap_fraction``) | 0 | 1 |
-    | opt | QSS speed here / v_top (``privileged_qss``, off by default) | 0 | 2 |
-    | opt | each randomised factor f as (f − 1) / r (``observe_vehicle``; ``RANDOMISABLE`` order) | −1 | 1 |
-    | opt | braking need one step ahead: as 3 with d − v·dt for d (``braking_lookahead``) | 0 | 3 |
-    | opt | the same after a full-throttle step (speed v + a⁺·dt; ``throttle_lookahead``) | 0 | 3 |
+    {observation_table}
 
     (†) With ``exact_braking_need`` each need is × ``brake_distance_factor``: the full-braking distance
     of a straight from v to v_lim, ∫ u / a⁻(u, 0) du, over (v² − v_lim²) / (2 a⁻(v, 0)).
@@ -381,9 +366,8 @@ class FSLapEnv(gym.Env):
             "v_lim_m_s": entry.piece_cap_list[piece],
             "overspeed_m_s": out[_OUT_EXCESS],
             "is_success": out[_OUT_FINISHED] > 0.5 and not out[_OUT_CRASHED] > 0.5,
-            # the named reward parts (engine.reward_parts), as a literal: the step's hot path
-            "rewards": {_PART0: out[_OUT_R0], _PART1: out[_OUT_R0 + 1], _PART2: out[_OUT_R0 + 2],
-                        _PART3: out[_OUT_R0 + 3]},
+            # the named reward parts (engine.reward_parts), in the declared order (schema.REWARD)
+            "rewards": dict(zip(_PART_NAMES, out[_OUT_R0:_OUT_R1])),
             "track": entry.name,
         }
         if done:
@@ -446,6 +430,25 @@ class FSLapEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _with_observation_table(doc: str | None) -> str | None:
+    """``doc`` with its ``{observation_table}`` line replaced by the observation's size and table,
+    generated from the feature table (``schema.OBSERVATION``), indented as the line was."""
+    if doc is None:  # (python -OO)
+        return None
+    marker = "{observation_table}"
+    lines = doc.split("\n")
+    for k, line in enumerate(lines):
+        if line.strip() == marker:
+            indent = line[:len(line) - len(line.lstrip())]
+            text = schema.observation_size_text() + "\n\n" + schema.observation_table()
+            lines[k:k + 1] = [indent + t if t else t for t in text.split("\n")]
+            return "\n".join(lines)
+    raise RuntimeError("FSLapEnv docstring: no {observation_table} line")
+
+
+FSLapEnv.__doc__ = _with_observation_table(FSLapEnv.__doc__)
 
 
 class FSLapDiscreteEnv(FSLapEnv):

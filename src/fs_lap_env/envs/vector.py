@@ -35,9 +35,10 @@ from fs_lap_env.sim.engine import (
 from fs_lap_env.sim.layout import SLIDE_LOSS
 
 _NO_MASK = np.zeros(0, dtype=np.bool_)  # (restarted_outputs: no lap summaries in this step)
-# (step unpacks the info rows in this order)
-if (lay.INFO_POS, lay.INFO_V, lay.INFO_T, lay.INFO_R0, lay.N_INFO) != (0, 1, 2, 3, 3 + len(lay.REWARD_PARTS)):
-    raise RuntimeError("layout.INFO_* rows changed: FSLapVectorEnv.step unpacks them in their old order")
+# (step unpacks the info rows in this order: schema.INFO)
+if (lay.INFO_POS, lay.INFO_V, lay.INFO_T, lay.INFO_R0, lay.N_INFO) != (0, 1, 2, 3, 3 + lay.N_REWARD):
+    raise RuntimeError("schema.INFO rows changed: FSLapVectorEnv.step unpacks position, speed, clock, "
+                       "then the reward parts")
 
 
 class FSLapVectorEnv(VectorEnv):

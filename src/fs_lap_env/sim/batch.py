@@ -30,7 +30,7 @@ def restarted_outputs(idx, states, rewards, terminated, truncated, info_cols, la
         info_cols[lay.INFO_POS, b] = states[b, lay.ST_POS]
         info_cols[lay.INFO_V, b] = states[b, lay.ST_V]
         info_cols[lay.INFO_T, b] = 0.0
-        for k in range(len(lay.REWARD_PARTS)):
+        for k in range(lay.N_REWARD):
             info_cols[lay.INFO_R0 + k, b] = 0.0
         if lap_mask.shape[0] > 0:
             lap_mask[b] = False

@@ -54,6 +54,13 @@ from fs_lap_env.sim.controllers import (
     drive_strategy,
 )
 from fs_lap_env.sim.engine import DEFAULT_PREVIEW_M, LapConfig, LapEngine, as_actions
+from fs_lap_env.sim.schema import (
+    EN_PACE,
+    EN_PENALTY,
+    ENDURANCE_FROM_LAP_COLUMNS,
+    ENDURANCE_REWARD_PARTS,
+    N_ENDURANCE_REWARD,
+)
 from fs_lap_env.solvers.energy import EnergyOptimalResult, pareto_front, solve_energy_optimal
 from fs_lap_env.solvers.qss_grid import QSSResult, solve_qss
 
@@ -519,11 +526,26 @@ def _profile_energy_kj(q: QSSResult) -> float:
     return float(profile_traction_energy_j(q.v_m_s**2, np.diff(q.s_m), q.vehicle.packed)) / J_PER_KJ
 
 
-#: The named reward parts (reward="time"), in seconds; the reward is their sum.
-REWARD_PARTS = ("progress", "time", "penalty", "pace")
+#: The named reward parts (reward="time"), in seconds; the reward is their sum (``schema.ENDURANCE_REWARD``).
+REWARD_PARTS = ENDURANCE_REWARD_PARTS
 
 STATUS_NAMES = {DRIVE_CRASHED: "crashed", DRIVE_DRY: "dry", DRIVE_STALLED: "stalled",
                 DRIVE_TIMEOUT: "time limit"}
+
+
+def lap_reward_parts(outs: np.ndarray) -> np.ndarray:
+    """The endurance reward parts a pedal step's lap outputs give, one column per part of
+    ``schema.ENDURANCE_REWARD`` that gathers lap parts (the leading ones): each the sum, left to
+    right, of its lap parts' ``OUT_R_*`` columns."""
+    cols = []
+    for lap_cols in ENDURANCE_FROM_LAP_COLUMNS:
+        if not lap_cols:
+            break
+        col = outs[:, lap_cols[0]]
+        for c in lap_cols[1:]:
+            col = col + outs[:, c]
+        cols.append(col)
+    return np.column_stack(cols)
 
 
 class EnduranceBatch:
@@ -554,8 +576,8 @@ class EnduranceBatch:
         self.decision = np.zeros(n, dtype=np.int64)
         self.stint = np.zeros(n, dtype=np.int64)
         self.reason: list[str | None] = [None] * n
-        self.returns = np.zeros((n, 4))  # the REWARD_PARTS' sums [s]
-        self.parts = np.zeros((n, 4))
+        self.returns = np.zeros((n, N_ENDURANCE_REWARD))  # the REWARD_PARTS' sums [s]
+        self.parts = np.zeros((n, N_ENDURANCE_REWARD))
         self._phi0 = np.zeros(n)
         self._cfg_short = np.array(e.lap.cfg)  # writable copy for the shortened strategy steps
         self._template_rng = np.random.default_rng(0)  # start_state needs one; a line start draws nothing
@@ -644,8 +666,7 @@ class EnduranceBatch:
         e.lap.step(self.states, as_actions(actions, self.n), self.outs, self.kernel_rewards, self.lap_obs,
                    self.terminated, self.truncated)
         self.states[idle], self.outs[idle], self.lap_obs[idle] = kept
-        parts = np.column_stack([self.outs[:, lay.OUT_R_PROGRESS], self.outs[:, lay.OUT_R_TIME],
-                                 self.outs[:, lay.OUT_R_OVERSPEED] + self.outs[:, lay.OUT_R_CRASH]])
+        parts = lap_reward_parts(self.outs)
         finished = self.outs[:, lay.OUT_FINISHED] > 0.5
         crashed = self.outs[:, lay.OUT_CRASHED] > 0.5
         dry = self.states[:, lay.ST_ENERGY] > e.budget_j
@@ -695,7 +716,7 @@ class EnduranceBatch:
         """Driver change, the run's end (finish, DNF, time limit), rewards, observations."""
         e = self.engine
         status[~active] = -1
-        parts = np.column_stack([parts, np.zeros(self.n)])
+        parts = np.column_stack([parts, np.zeros((self.n, N_ENDURANCE_REWARD - parts.shape[1]))])
         parts[~active] = 0.0
         term = np.zeros(self.n, dtype=np.bool_)
         trunc = np.zeros(self.n, dtype=np.bool_)
@@ -727,11 +748,11 @@ class EnduranceBatch:
         penalty = np.zeros(self.n)
         charged = (status == DRIVE_DRY) if not self.strategy else dnf
         penalty[charged] = -(e.dnf_penalty_s + to_go[charged])
-        parts[:, 2] += penalty
+        parts[:, EN_PENALTY] += penalty
         # potential-based shaping (Ng et al. 1999): Φ(s') − Φ(s), Φ ≡ 0 at the start and at the end,
         # so it sums to 0 over every run and changes no run's return, only where the credit comes
         phi1 = np.where(term | trunc, 0.0, self.pace_potential_s())
-        parts[:, 3] = np.where(active, phi1 - self._phi0, 0.0)
+        parts[:, EN_PACE] = np.where(active, phi1 - self._phi0, 0.0)
         for i in np.flatnonzero(dnf):
             self.reason[i] = STATUS_NAMES[int(status[i])]
         for i in np.flatnonzero(trunc):

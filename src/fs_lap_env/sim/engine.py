@@ -23,6 +23,7 @@ from fs_lap_env.models.track_gen import FS_KINDS, KINDS as TRACK_KINDS
 from fs_lap_env.models.track_gen import generate_track
 from fs_lap_env.models.vehicle import RANDOMISABLE, VehicleParams, lane_constants, load_vehicle
 from fs_lap_env.sim import layout as lay
+from fs_lap_env.sim import schema
 from fs_lap_env._openmp import load_threads
 from fs_lap_env.sim.choice import KernelChoice
 from fs_lap_env.sim.controllers import capped_reference_pedals
@@ -370,21 +371,17 @@ class LapEngine:
         cfg[lay.CF_W_OVER] = config.overspeed_weight
         cfg[lay.CF_CRASH] = config.crash_penalty_s
         cfg[lay.CF_PROGRESS_QSS] = float(config.progress_reward == "qss_time")
-        cfg[lay.CF_LAPFRAC] = float(config.observe_lap_fraction)
-        cfg[lay.CF_PRIV] = float(config.privileged_qss)
         cfg[lay.CF_STALL] = config.stall_fraction
         cfg[lay.CF_GAIN] = config.action_gain
         cfg[lay.CF_TIME_LIMIT] = self.time_limit_s
         cfg[lay.CF_SLIDE] = config.slide_loss
         cfg[lay.CF_VEHICLE_OBS] = self.n_vehicle_obs
-        cfg[lay.CF_LOOKAHEAD] = float(config.braking_lookahead)
-        cfg[lay.CF_THROTTLE_LOOK] = float(config.throttle_lookahead)
         cfg[lay.CF_EXACT_NEED] = float(config.exact_braking_need)
+        # the observation's opt-in features at the columns the feature table gives them (schema)
+        self.obs_dim = schema.write_observation_slots(cfg, self.observation_switches(), len(self.preview_m),
+                                                      self.n_vehicle_obs)
         cfg.flags.writeable = False
         self.cfg = cfg
-        self.obs_dim = lay.N_BASE_OBS + len(self.preview_m) + int(config.observe_lap_fraction) \
-            + int(config.privileged_qss) + self.n_vehicle_obs + int(config.braking_lookahead) \
-            + int(config.throttle_lookahead)
 
     # -- the track distribution ---------------------------------------------
     def _entry(self, track: Track, vehicle: VehicleParams | None = None) -> TrackEntry:
@@ -530,22 +527,17 @@ class LapEngine:
         return self.layout.brake_env_v
 
     # -- spaces ------------------------------------------------------------
+    def observation_switches(self) -> dict[str, bool]:
+        """The observation's opt-in switches (``schema.OBS_SWITCHES``: ``LapConfig`` field → on)."""
+        return {name: bool(getattr(self.config, name)) for name in schema.OBS_SWITCHES}
+
+    def observation_layout(self) -> dict[str, tuple[int, int]]:
+        """(first column, width) of each observed feature (``schema.observation_layout``)."""
+        return schema.observation_layout(self.observation_switches(), len(self.preview_m), self.n_vehicle_obs)
+
     def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(low, high) of one car's observation, float32."""
-        n_prev = len(self.preview_m)
-        low = np.concatenate([[0.0, 0.0, -1.0, 0.0, 0.0], np.zeros(n_prev)])
-        high = np.concatenate([[2.0, lay.CAP_CLIP, 1.0, lay.NEED_CLIP, 1.0], np.full(n_prev, lay.CAP_CLIP)])
-        if self.config.observe_lap_fraction:
-            low, high = np.append(low, 0.0), np.append(high, 1.0)
-        if self.config.privileged_qss:
-            low, high = np.append(low, 0.0), np.append(high, 2.0)
-        if self.n_vehicle_obs:
-            low = np.append(low, np.full(self.n_vehicle_obs, -1.0))
-            high = np.append(high, np.full(self.n_vehicle_obs, 1.0))
-        for on in (self.config.braking_lookahead, self.config.throttle_lookahead):
-            if on:
-                low, high = np.append(low, 0.0), np.append(high, lay.NEED_CLIP)
-        return low.astype(np.float32), high.astype(np.float32)
+        """(low, high) of one car's observation, float32, from the feature table (``schema.OBSERVATION``)."""
+        return schema.observation_bounds(self.observation_switches(), len(self.preview_m), self.n_vehicle_obs)
 
     # -- episode starts -----------------------------------------------------
     def start_state(self, rng: np.random.Generator, options: dict | None) -> np.ndarray:
@@ -832,7 +824,7 @@ def _option_number(options: dict, key: str) -> float:
 
 def reward_parts(out: Sequence[float]) -> dict[str, float]:
     """The named reward parts [s] of one car's step outputs (their sum is the reward)."""
-    return {name: float(out[lay.OUT_R_PROGRESS + k]) for k, name in enumerate(lay.REWARD_PARTS)}
+    return {name: float(out[lay.OUT_R0 + k]) for k, name in enumerate(lay.REWARD_PARTS)}
 
 
 def scalar_action(action: Any) -> float:

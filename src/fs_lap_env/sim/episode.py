@@ -1,7 +1,7 @@
 """Compiled episode logic after a car's sub-steps: clock, reward parts, stall, stats, end flags.
 
-The reward is a named set of parts, each written once here into the step outputs
-(``layout.OUT_R_*``, names ``layout.REWARD_PARTS``), in seconds:
+The reward is a named set of parts, declared in ``schema.REWARD`` and each written once here into
+the step outputs (``OUT_R_*``, names ``REWARD_PARTS``), in seconds:
 
 * ``progress``: the QSS time for the distance covered (``progress_reward="qss_time"``), or that
   distance × T_qss / L (``"distance"``);
@@ -14,7 +14,8 @@ The reward is a named set of parts, each written once here into the step outputs
   rest takes up to twice its QSS time plus C (a flat penalty was not: on a 7 km track, a crash
   at the first corner returned more than a lap at 1.09 × the QSS).
 
-The reward is their sum, in that order; the envs report the same numbers in ``info["rewards"]``,
+The reward is their sum, in that order (``reward_sum``, a loop over the declared parts); the envs report the
+same numbers in ``info["rewards"]``,
 and each episode's sum of each part (state columns ``ST_RET0 …``) in its lap summary.
 """
 
@@ -38,10 +39,12 @@ from fs_lap_env.sim.layout import (
     OUT_DT,
     OUT_EXCESS,
     OUT_FINISHED,
+    OUT_R0,
     OUT_R_CRASH,
     OUT_R_OVERSPEED,
     OUT_R_PROGRESS,
     OUT_R_TIME,
+    N_REWARD,
     OUT_STALLED,
     ST_CLOSED,
     ST_FINISH,
@@ -148,17 +151,27 @@ def end_step(b, states, cfg, settings, qss_s, qss_t, qss_v, piece_grid, outs, re
         outs[b, OUT_R_CRASH] = 0.0 - crash_s - max(left, 0.0)
     else:
         outs[b, OUT_R_CRASH] = 0.0
-    rewards[b] = outs[b, OUT_R_PROGRESS] + outs[b, OUT_R_TIME] + outs[b, OUT_R_OVERSPEED] \
-        + outs[b, OUT_R_CRASH]
+    rewards[b] = reward_sum(outs, b)
     term = outs[b, OUT_FINISHED] > 0.5 or outs[b, OUT_CRASHED] > 0.5
     terminated[b] = term
     truncated[b] = (not term) and states[b, ST_T] >= states[b, ST_TIME_LIMIT]
     info_cols[INFO_POS, b] = states[b, ST_POS]
     info_cols[INFO_V, b] = states[b, ST_V]
     info_cols[INFO_T, b] = states[b, ST_T]
-    for k in range(4):
-        states[b, ST_RET0 + k] += outs[b, OUT_R_PROGRESS + k]
-        info_cols[INFO_R0 + k, b] = outs[b, OUT_R_PROGRESS + k]
+    for k in range(N_REWARD):
+        states[b, ST_RET0 + k] += outs[b, OUT_R0 + k]
+        info_cols[INFO_R0 + k, b] = outs[b, OUT_R0 + k]
+
+
+@njit(cache=True, inline="always")
+def reward_sum(outs, b):
+    """Car ``b``'s reward: the sum of its reward parts [s], left to right in the declared order
+    (``schema.REWARD``: ((progress + time) + overspeed) + crash), starting from the first part
+    itself (0.0 + a part would turn a −0.0 into 0.0)."""
+    r = outs[b, OUT_R0]
+    for k in range(1, N_REWARD):
+        r += outs[b, OUT_R0 + k]
+    return r
 
 
 @njit(cache=True, inline="always")

@@ -1,8 +1,9 @@
 """Compiled observation of a car: speed, cap, margin, braking need, gear, preview, options.
 
-Layout: [v, cap here, margin 10 (cap − v)/cap, braking need, gear, preview caps…,
-(lap fraction), (QSS v), (vehicle factors), (braking need one step ahead)], speeds divided by
-cfg[CF_VSCALE].
+Layout: the features of ``schema.OBSERVATION`` in order, [v, cap here, margin 10 (cap − v)/cap,
+braking need, gear, preview caps…, then the opt-in ones], speeds divided by cfg[CF_VSCALE]. The
+leading features sit at the constant columns ``OBS_*``; each opt-in one at the column its
+``CF_OBS_*`` slot holds (−1: off), written by ``LapEngine`` from the same table.
 
 ``observe_car`` walks the pieces ahead (the definition); ``observe_car_tabled`` (the step
 kernels') reads the same preview and braking need from the track's preview table
@@ -37,15 +38,21 @@ from fs_lap_env.sim.layout import (
     CAP_CLIP,
     CF_DT,
     CF_EXACT_NEED,
-    CF_LAPFRAC,
-    CF_LOOKAHEAD,
-    CF_THROTTLE_LOOK,
-    CF_PRIV,
+    CF_OBS_BRAKING_LOOKAHEAD,
+    CF_OBS_LAP_FRACTION,
+    CF_OBS_QSS_SPEED,
+    CF_OBS_THROTTLE_LOOKAHEAD,
+    CF_OBS_VEHICLE_FACTORS,
     CF_VEHICLE_OBS,
     CF_VSCALE,
     MARGIN_GAIN,
-    N_BASE_OBS,
     NEED_CLIP,
+    OBS_BRAKING_NEED,
+    OBS_CAP_HERE,
+    OBS_GEAR,
+    OBS_MARGIN,
+    OBS_PREVIEW,
+    OBS_SPEED,
     ST_CLOSED,
     ST_G0,
     ST_G1,
@@ -81,7 +88,7 @@ def observe_car(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_m, p, q
     need = _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap, preview_m,
                          obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
-    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+    if cfg[CF_OBS_BRAKING_LOOKAHEAD] >= 0.0 or cfg[CF_OBS_THROTTLE_LOOKAHEAD] >= 0.0:
         _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa,
                             piece_cap, preview_m, p, obs)
 
@@ -115,22 +122,22 @@ def _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piec
     (``braking_lookahead``), then after one full-throttle step (``throttle_lookahead``: the speed
     v1 = v + a⁺(v)·dt and the distance ½ (v + v1)·dt a full-throttle step would reach), each by
     ``lookahead_need``."""
-    n = int(cfg[CF_LOOKAHEAD] > 0.5) + int(cfg[CF_THROTTLE_LOOK] > 0.5)
-    if n == 0:
+    col_brake = int(cfg[CF_OBS_BRAKING_LOOKAHEAD])  # (−1: off; the columns: schema.OBSERVATION)
+    col_throttle = int(cfg[CF_OBS_THROTTLE_LOOKAHEAD])
+    if col_brake < 0 and col_throttle < 0:
         return
-    col = obs.shape[1] - n
     dt = cfg[CF_DT]
     dmax = preview_m[preview_m.shape[0] - 1]
-    if cfg[CF_LOOKAHEAD] > 0.5:
-        obs[b, col] = lookahead_need(states, b, v, i, inv_brake, brake_a0, brake_k, v * dt, piece_s,
-                                     piece_cap, dmax)
-        col += 1
-    if cfg[CF_THROTTLE_LOOK] > 0.5:
+    if col_brake >= 0:
+        obs[b, col_brake] = lookahead_need(states, b, v, i, inv_brake, brake_a0, brake_k, v * dt, piece_s,
+                                           piece_cap, dmax)
+    if col_throttle >= 0:
         v1 = v + accel_max(v, piece_kappa[i], p) * dt
         if v1 < 0.0:
             v1 = 0.0
-        obs[b, col] = lookahead_need(states, b, v1, i, 1.0 / decel_max(v1, piece_kappa[i], p), brake_a0,
-                                     brake_k, 0.5 * (v + v1) * dt, piece_s, piece_cap, dmax)
+        obs[b, col_throttle] = lookahead_need(states, b, v1, i, 1.0 / decel_max(v1, piece_kappa[i], p),
+                                              brake_a0, brake_k, 0.5 * (v + v1) * dt, piece_s, piece_cap,
+                                              dmax)
 
 
 @njit(cache=True, inline="always")
@@ -204,7 +211,7 @@ def observe_car_tabled(states, b, cfg, piece_s, piece_kappa, piece_cap, preview_
     need = _tabled_preview_need(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
                                 preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
     _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qss_v, obs)
-    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+    if cfg[CF_OBS_BRAKING_LOOKAHEAD] >= 0.0 or cfg[CF_OBS_THROTTLE_LOOKAHEAD] >= 0.0:
         _observe_lookaheads(states, b, cfg, v, i, inv_brake, brake_a0, brake_k, piece_s, piece_kappa,
                             piece_cap, preview_m, p, obs)
 
@@ -220,7 +227,7 @@ def _tabled_preview_need(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piec
         return preview_walk_call(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
                                  preview_m, obs)
     for k in range(preview_m.shape[0]):
-        obs[b, N_BASE_OBS + k] = pv_seg_obs[q, k]
+        obs[b, OBS_PREVIEW + k] = pv_seg_obs[q, k]
     # the walk's braking need over the pieces that can hold its maximum, by its own operations
     need = 0.0
     for c in range(int(pv_seg[q, 1]), int(pv_seg[q, 2])):
@@ -270,22 +277,22 @@ def observe_cars_lane(b0, b1, states, cfg, piece_s, piece_kappa, piece_cap, prev
         inv_brake = inv_row[b]
         need = _tabled_preview_need(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, piece_cap,
                                     preview_m, pv_piece, pv_bucket, pv_seg, pv_seg_obs, pv_cand, obs)
-        obs[b, 0] = v * inv_vs
-        obs[b, 1] = min(cap_row[b], capc) * inv_vs
-        obs[b, 2] = margin_row[b]
-        obs[b, 3] = min(need, NEED_CLIP)
-        obs[b, 4] = gear_row[b]
+        obs[b, OBS_SPEED] = v * inv_vs
+        obs[b, OBS_CAP_HERE] = min(cap_row[b], capc) * inv_vs
+        obs[b, OBS_MARGIN] = margin_row[b]
+        obs[b, OBS_BRAKING_NEED] = min(need, NEED_CLIP)
+        obs[b, OBS_GEAR] = gear_row[b]
     # The opt-in values in passes of their own, run only when asked for. Tested inside the loop
     # above (``cfg`` loaded again after each car's stores, their code in the loop's body), they cost
     # a 1 024-car observation with every option off ~4 µs from the line and ~5 µs with random starts
     # (scripts/bench_kernel_stages.py, three pairs of processes on a 2-core AMD EPYC Zen 3 host:
     # 30.0-30.7 against 26.0-27.6 µs, and 39.0-42.8 against 34.1-37.3 µs; a later series, with the
     # walk below out of line too: ``preview_walk_call``). They read nothing that loop writes.
-    if cfg[CF_LAPFRAC] > 0.5 or cfg[CF_PRIV] > 0.5 or cfg[CF_VEHICLE_OBS] > 0.5:
+    if cfg[CF_OBS_LAP_FRACTION] >= 0.0 or cfg[CF_OBS_QSS_SPEED] >= 0.0 or cfg[CF_OBS_VEHICLE_FACTORS] >= 0.0:
         for j in range(b1 - b0):
             b = np.uint64(b0 + j)
             _observe_options(states, b, cfg, preview_m, qss_s, qss_v, obs)
-    if cfg[CF_LOOKAHEAD] > 0.5 or cfg[CF_THROTTLE_LOOK] > 0.5:
+    if cfg[CF_OBS_BRAKING_LOOKAHEAD] >= 0.0 or cfg[CF_OBS_THROTTLE_LOOKAHEAD] >= 0.0:
         for j in range(b1 - b0):
             b = np.uint64(b0 + j)
             _observe_lookaheads(states, b, cfg, v_row[b], int(states[b, ST_PIECE]), inv_row[b], brake_a0,
@@ -322,7 +329,7 @@ def _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, pi
     # rounding to float32 both keep order, so the minimum of the rounded values is the
     # rounded minimum.
     for k in range(nprev):
-        obs[b, N_BASE_OBS + k] = np.float32(capc * inv_vs)
+        obs[b, OBS_PREVIEW + k] = np.float32(capc * inv_vs)
     need = 0.0
     if closed and dmax > 2.0 * length:
         # A preview longer than two laps would walk dmax / L laps (a preview of 1e15 m never
@@ -339,7 +346,7 @@ def _preview_walk(states, b, v, i, inv_brake, brake_a0, brake_k, vs, piece_s, pi
         end_rel = piece_s[j + 1] + offset - pos
         cap = piece_cap[j]
         cap_obs = np.float32(cap * inv_vs)
-        k_first = fold_cap_into_preview(preview_m, start_rel, end_rel, cap_obs, k_first, obs, b, N_BASE_OBS)
+        k_first = fold_cap_into_preview(preview_m, start_rel, end_rel, cap_obs, k_first, obs, b, OBS_PREVIEW)
         # Braking need of a slower piece ahead (computed always, used only then: no branch).
         nd = braking_need(v, cap, start_rel, inv_brake, brake_a0, brake_k)
         if start_rel > 0.0 and v > cap and nd > need:
@@ -357,13 +364,13 @@ def _observe_rest(states, b, cfg, v, i, need, piece_cap, preview_m, p, qss_s, qs
     inv_vs = 1.0 / vs
     cap_here = piece_cap[i]
     capc = CAP_CLIP * vs
-    obs[b, 0] = v * inv_vs
-    obs[b, 1] = min(cap_here, capc) * inv_vs
+    obs[b, OBS_SPEED] = v * inv_vs
+    obs[b, OBS_CAP_HERE] = min(cap_here, capc) * inv_vs
     cap_obs = min(cap_here, capc)
     margin = MARGIN_GAIN * (cap_obs - v) / cap_obs if cap_obs > 0.0 else -1.0
-    obs[b, 2] = min(max(margin, -1.0), 1.0)
-    obs[b, 3] = min(need, NEED_CLIP)
-    obs[b, 4] = (gear_index(v, p) + 1.0) / p[P_NGEARS]
+    obs[b, OBS_MARGIN] = min(max(margin, -1.0), 1.0)
+    obs[b, OBS_BRAKING_NEED] = min(need, NEED_CLIP)
+    obs[b, OBS_GEAR] = (gear_index(v, p) + 1.0) / p[P_NGEARS]
     _observe_options(states, b, cfg, preview_m, qss_s, qss_v, obs)
 
 
@@ -373,18 +380,18 @@ def _observe_options(states, b, cfg, preview_m, qss_s, qss_v, obs):
     vs = cfg[CF_VSCALE]
     pos = states[b, ST_POS]
     length = states[b, ST_LENGTH]
-    m = N_BASE_OBS + preview_m.shape[0]
-    if cfg[CF_LAPFRAC] > 0.5:
-        obs[b, m] = pos / length
-        m += 1
-    if cfg[CF_PRIV] > 0.5:
+    col = int(cfg[CF_OBS_LAP_FRACTION])  # each feature's first column, −1: off (schema.OBSERVATION)
+    if col >= 0:
+        obs[b, col] = pos / length
+    col = int(cfg[CF_OBS_QSS_SPEED])
+    if col >= 0:
         off = 0 if lap_index(states, b, cfg) == 0 else qss_s.shape[0]
         g0, g1 = int(states[b, ST_G0]), int(states[b, ST_G1])  # the car's track's grid
-        obs[b, m] = interp_grid_range(pos, qss_s, qss_v, g0, g1, off) / vs
-        m += 1
-    if cfg[CF_VEHICLE_OBS] > 0.5:  # the episode's vehicle factors (observe_vehicle)
+        obs[b, col] = interp_grid_range(pos, qss_s, qss_v, g0, g1, off) / vs
+    col = int(cfg[CF_OBS_VEHICLE_FACTORS])
+    if col >= 0:  # the episode's vehicle factors (observe_vehicle)
         for k in range(int(cfg[CF_VEHICLE_OBS])):
-            obs[b, m + k] = states[b, ST_VEHICLE0 + k]
+            obs[b, col + k] = states[b, ST_VEHICLE0 + k]
 
 
 @njit(cache=True, inline="always")
@@ -414,7 +421,7 @@ def _preview_periodic(pos, v, i, inv_brake, brake_a0, brake_k, length, p0, p1, p
                 shift = math.floor(lo / length) * length
                 meets = (hi - shift > start_rel) & ((k == 0) | (lo - shift < end_rel))
             if meets:
-                obs[b, N_BASE_OBS + k] = min(obs[b, N_BASE_OBS + k], cap_obs)
+                obs[b, OBS_PREVIEW + k] = min(obs[b, OBS_PREVIEW + k], cap_obs)
         if start_rel > 0.0 and start_rel <= length and v > cap:
             nd = braking_need(v, cap, start_rel, inv_brake, brake_a0, brake_k)
             if nd > need:
