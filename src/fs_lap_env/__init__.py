@@ -1,6 +1,7 @@
 """fs-lap-env: exact QSS lap-time simulation and a Gymnasium lap environment for Formula Student."""
 
-from fs_lap_env import _openmp  # noqa: F401  (first: OMP_WAIT_POLICY before anything loads OpenMP)
+from fs_lap_env import _kernel_cache  # noqa: F401  (first: stale kernel caches dropped before any compile)
+from fs_lap_env import _openmp  # noqa: F401  (before anything loads OpenMP: OMP_WAIT_POLICY)
 from fs_lap_env.errors import InputError
 from fs_lap_env.solvers.qss_grid import QSSResult, batch_lap_times, lap_time, solve_qss
 from fs_lap_env.models.track import Track, load_track, track_names

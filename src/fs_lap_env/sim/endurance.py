@@ -526,7 +526,8 @@ def _profile_energy_kj(q: QSSResult) -> float:
     return float(profile_traction_energy_j(q.v_m_s**2, np.diff(q.s_m), q.vehicle.packed)) / J_PER_KJ
 
 
-#: The named reward parts (reward="time"), in seconds; the reward is their sum (``schema.ENDURANCE_REWARD``).
+#: The named reward parts (reward="time", declared in ``schema.ENDURANCE_REWARD``), in seconds; the
+#: reward is their sum.
 REWARD_PARTS = ENDURANCE_REWARD_PARTS
 
 STATUS_NAMES = {DRIVE_CRASHED: "crashed", DRIVE_DRY: "dry", DRIVE_STALLED: "stalled",

@@ -14,9 +14,9 @@ the step outputs (``OUT_R_*``, names ``REWARD_PARTS``), in seconds:
   rest takes up to twice its QSS time plus C (a flat penalty was not: on a 7 km track, a crash
   at the first corner returned more than a lap at 1.09 × the QSS).
 
-The reward is their sum, in that order (``reward_sum``, a loop over the declared parts); the envs report the
-same numbers in ``info["rewards"]``,
-and each episode's sum of each part (state columns ``ST_RET0 …``) in its lap summary.
+The reward is their sum, in that order (``reward_sum``, a loop over the declared parts); the envs
+report the same numbers in ``info["rewards"]``, and each episode's sum of each part (state columns
+``ST_RET0 …``) in its lap summary.
 """
 
 from __future__ import annotations

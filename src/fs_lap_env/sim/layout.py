@@ -1,8 +1,8 @@
 """The packed arrays the compiled kernel pieces share: index constants, clip gains, grid look-ups.
 
-The index constants are declared once, in ``sim.schema``, and re-exported here. Every kernel module
-(``kernel``, ``episode``, ``observe``, ``controllers``, ``step``) imports
-from here and from nothing above it, so they never import each other in a circle.
+The index constants are declared once, in ``sim.schema``, and re-exported here. Every kernel
+module (``kernel``, ``episode``, ``observe``, ``controllers``, ``step``) imports from here and from
+nothing above it, so they never import each other in a circle.
 
 * A car's state is one row of ``states`` (``N_STATE`` columns ``ST_*``).
 * A step's per-car outputs are one row of ``outs`` (``N_OUT`` columns ``OUT_*``), among them

@@ -33,6 +33,7 @@ SUMMARY_KEYS = ("finished", "crashed", "is_success", "stalled", "lap_time_s", "q
 N_FLAGS = 4
 ROW_OVERSPEED_STEPS = SUMMARY_KEYS.index("overspeed_steps")
 N_PARTS = len(REWARD_PARTS)
+ROW_RET0 = SUMMARY_KEYS.index(f"return_{REWARD_PARTS[0]}_s")  # the parts' sums: rows [ROW_RET0, + N_PARTS)
 
 
 @njit(cache=True, error_model="numpy")
@@ -60,4 +61,4 @@ def summary_rows(states, outs, ended, qss_total_s, rows):
         rows[10, b] = states[b, ST_START]
         rows[11, b] = states[b, ST_ENERGY] / 1000.0  # SPEC §8 traction energy [kJ]
         for k in range(N_PARTS):
-            rows[12 + k, b] = states[b, ST_RET0 + k]
+            rows[ROW_RET0 + k, b] = states[b, ST_RET0 + k]
