@@ -243,7 +243,7 @@ class ExactAccel:
 class Options:
     """Quirks of the paper's code; the defaults are the paper's algorithm (every quirk in).
 
-    corner_mass: mass in the m/r term of the corner cap (paper code 302; SPEC 320).
+    corner_mass: mass in the m/r term of the corner cap (paper code 302; the paper and docs/model.md §2: 320).
     brake_for_next: C2, C16, C20 brake for the tighter next corner (paper: they do not).
     curves_brake_time: curves() adds the braking time (v3-v2)/24.52 (paper: (v3-v4)/24.52 ~ 0).
     no_negative_brake: straights() adds no braking time when no braking is needed (paper, on S4:
@@ -526,7 +526,7 @@ def table_speed_mismatches(segs: list[SegOut], tol: float = 0.005) -> list[dict]
 
 
 def model_facts() -> dict:
-    """Figures of the paper's model behind the inconsistencies the docs list (SPEC §2)."""
+    """Figures of the paper's model behind the inconsistencies the docs list (docs/model.md §2)."""
     beta = C2 / MASS
     tops = [math.sqrt((g * T_ENG / R_W - C0) / MASS / beta) for g in GEARS]
     top = next(t for t, hi in zip(tops, BANDS) if t <= hi)

@@ -1,6 +1,6 @@
 """Shared fixtures and independent hand-written physics for the core tests.
 
-The hand formulas here are written from SPEC §2/§3 (the paper's numbers), not
+The hand formulas here are written from docs/model.md §2/§3 (the paper's numbers), not
 from the package, so the tests compare the package against an independent model.
 """
 
@@ -17,7 +17,7 @@ from hypothesis import settings as _hsettings
 from fs_lap_env.models.track import track_from_segments
 from fs_lap_env.models.vehicle import load_vehicle
 
-# --- the paper's car (SPEC §2), written out by hand -------------------------
+# --- the paper's car (docs/model.md §2), written out by hand -------------------------
 PAPER = dict(
     m=320.0, g=9.81, mu=1.0, cl_a=1.2, cd_a=0.8926, rho=1.2, c_rr=0.02,
     torque=54.9, r_wheel=0.2286, brake=24.52,
@@ -50,7 +50,7 @@ def paper_vlim(radius_m: float, corner_mass: float = 320.0) -> float:
     return math.inf if den <= 0 else math.sqrt(p["mu"] * p["m"] * p["g"] / den)
 
 
-# --- the consistent preset (SPEC §3), straight-line a⁺ by hand ---------------
+# --- the consistent preset (docs/model.md §3), straight-line a⁺ by hand ---------------
 CONSISTENT_FINAL_DRIVE = 4.30
 CONSISTENT_REDLINE_RPM = 12000.0
 CONSISTENT_POWER_W = 69000.0

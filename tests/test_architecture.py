@@ -1,4 +1,4 @@
-"""The package's arrows point one way (shared/LAYOUT.md, README "Layout"): each folder imports only
+"""The package's arrows point one way (README "Layout"): each folder imports only
 from the floors below it, and the env front ends import nothing from each other."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Energy model (SPEC §8) and the energy-optimal lap: analytic cases, invariants, bad input."""
+"""Energy model (docs/model.md §8) and the energy-optimal lap: analytic cases, invariants, bad input."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The engine's traction-energy state column (SPEC §8) against models/energy and the QSS lap."""
+"""The engine's traction-energy state column (docs/model.md §8) against models/energy and the QSS lap."""
 
 from __future__ import annotations
 

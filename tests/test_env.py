@@ -1,4 +1,4 @@
-"""Tests of the single FSLap environment (issue 3, sections 1, 3 and 4; SPEC §6).
+"""Tests of the single FSLap environment (issue 3, sections 1, 3 and 4; docs/model.md §6).
 
 Gymnasium / Stable-Baselines3 checkers with warnings as errors, registration, determinism,
 actions (NaN refused, ±inf and out-of-range clipped), observations always finite and in the

@@ -35,13 +35,13 @@ def variant(base: fl.VehicleParams, **changes) -> fl.VehicleParams:
 
 
 def v_lim_by_hand(veh: fl.VehicleParams, radius: float) -> float:
-    """SPEC §2: v_lim = sqrt(μ m g / (m_c / r − μ ½ρClA))."""
+    """docs/model.md §2: v_lim = sqrt(μ m g / (m_c / r − μ ½ρClA))."""
     q = 0.5 * veh.air_density_kg_m3 * veh.cl_a_m2
     return math.sqrt(veh.mu * veh.mass_kg * veh.gravity_m_s2 / (veh.corner_mass / radius - veh.mu * q))
 
 
 def accel_by_hand(veh: fl.VehicleParams, v: float) -> float:
-    """SPEC §2: a = max(0, (gear(v) T / r − ½ρCdA v² − c_rr (m g + ½ρClA v²)) / m)."""
+    """docs/model.md §2: a = max(0, (gear(v) T / r − ½ρCdA v² − c_rr (m g + ½ρClA v²)) / m)."""
     bands = veh.band_upper_speeds_m_s
     gear = next(i for i, b in enumerate(bands) if v <= b or i == len(bands) - 1)
     f_trac = veh.overall_ratios[gear] * veh.engine_torque_nm * veh.drivetrain_efficiency / veh.wheel_radius_m

@@ -127,7 +127,7 @@ def test_paper_braking_and_coasting(paper_car):
 
 
 def test_paper_top_speed_is_drag_limited(paper_car):
-    """SPEC §2: the paper's gearbox-only traction leaves the car drag-limited at about 26–28 m/s."""
+    """docs/model.md §2: the paper's gearbox-only traction leaves the car drag-limited at about 26–28 m/s."""
     vt = paper_car.top_speed()
     # independent: 2nd gear force balance 2.05·T/r = (½ρCdA + 0.02·½ρClA) v² + 0.02 m g
     p = PAPER
@@ -187,13 +187,13 @@ def test_pedal_maps_onto_the_envelope(consistent_car, paper_car):
 
 
 # ---------------------------------------------------------------------------
-# The physically consistent preset (SPEC §3)
+# The physically consistent preset (docs/model.md §3)
 # ---------------------------------------------------------------------------
 
 
 def test_consistent_bands_follow_from_redline(consistent_car):
     np.testing.assert_allclose(consistent_car.band_upper_speeds_m_s, consistent_bands(), rtol=1e-12)
-    # SPEC §3: overall ratio ≈ 4.30 × gearbox reproduces the paper's band tops (23.89 … 51.39 m/s)
+    # docs/model.md §3: overall ratio ≈ 4.30 × gearbox reproduces the paper's band tops (23.89 … 51.39 m/s)
     np.testing.assert_allclose(consistent_car.band_upper_speeds_m_s[:5], PAPER["bands"], rtol=1e-2)
 
 

@@ -61,7 +61,7 @@ class FSEnduranceEnv(gym.Env):
     is measured against the **energy-optimal run** at the same energy
     (``EnduranceEngine.energy_optimal()``: the exact minimum-time profile of
     ``solvers.energy.solve_energy_optimal`` on each stint). The physics is the FSLap kernel on the
-    unrolled course; the traction energy is the kernel's SPEC §8 column (F = u·m·(a⁺ − a₀) for
+    unrolled course; the traction energy is the kernel's docs/model.md §8 column (F = u·m·(a⁺ − a₀) for
     u > 0, times the distance; braking and coasting use none).
 
     ## Action Space

@@ -1,4 +1,4 @@
-"""Traction energy at the wheel (SPEC §8), from the one vehicle envelope.
+"""Traction energy at the wheel (docs/model.md §8), from the one vehicle envelope.
 
 With pedal u ∈ [0, 1] the acceleration is linear between coasting a₀(v) = −(F_drag + F_roll)/m
 (u = 0) and full throttle a⁺(v, κ) (u = 1), so the force the powertrain puts on the road is::
@@ -107,7 +107,7 @@ def pedal_trace_energy_j(pedals: np.ndarray, v_m_s: np.ndarray, kappa: np.ndarra
 
 
 def traction_energy_kj(s_m: np.ndarray, v_m_s: np.ndarray, vehicle: VehicleParams) -> float:
-    """Traction energy of a speed profile v(s) [kJ] (SPEC §8)."""
+    """Traction energy of a speed profile v(s) [kJ] (docs/model.md §8)."""
     w = np.asarray(v_m_s, dtype=float) ** 2
     ds = np.diff(np.asarray(s_m, dtype=float))
     return float(profile_traction_energy_j(w, ds, vehicle.packed)) / J_PER_KJ
@@ -115,7 +115,7 @@ def traction_energy_kj(s_m: np.ndarray, v_m_s: np.ndarray, vehicle: VehicleParam
 
 def source_energy(s_m: np.ndarray, v_m_s: np.ndarray, vehicle: VehicleParams,
                   traction_energy_j: float | None = None) -> dict:
-    """Energy at the source for a speed profile: fuel litres or battery kWh (SPEC §8).
+    """Energy at the source for a speed profile: fuel litres or battery kWh (docs/model.md §8).
 
     Returns ``traction_energy_kj`` and either ``fuel_l`` (combustion) or ``battery_kwh`` and
     ``regen_wheel_kj`` (electric). ``traction_energy_j``: the traction energy as a solver

@@ -1,4 +1,4 @@
-"""Energy at the source (SPEC §8): fuel litres or battery kWh from traction energy at the wheel.
+"""Energy at the source (docs/model.md §8): fuel litres or battery kWh from traction energy at the wheel.
 
 Traction energy ``E`` (J, at the wheel) is what the solver and the envs measure; what the tank or
 the accumulator delivers is a separate, documented conversion that depends on the powertrain:

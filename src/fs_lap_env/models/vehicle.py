@@ -9,7 +9,7 @@ physics is written exactly once.
 Units: SI throughout (m, s, m/s, kg, N, N·m, W). Curvature ``kappa`` is 1/radius
 in 1/m (sign ignored: turn direction does not change the point-mass envelope).
 
-Force model (per SPEC §2/§3)::
+Force model (per docs/model.md §2/§3)::
 
     N(v)      = m g + ½ ρ ClA v²                 normal load incl. downforce  [N]
     F_drag(v) = ½ ρ CdA v²                       aerodynamic drag             [N]
@@ -188,7 +188,7 @@ class VehicleParams(BaseModel):
 
     @property
     def critical_radius_m(self) -> float:
-        """Radius above which a corner is flat out: m / (μ Cl ρ A / 2) [m] (SPEC §2)."""
+        """Radius above which a corner is flat out: m / (μ Cl ρ A / 2) [m] (docs/model.md §2)."""
         q = 0.5 * self.air_density_kg_m3 * self.cl_a_m2 * self.mu
         return math.inf if q == 0 else self.corner_mass / q
 

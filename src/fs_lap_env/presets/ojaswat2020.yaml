@@ -1,5 +1,5 @@
 # Team Ojaswat 2020 Formula Student car, exactly as the paper's MATLAB models it
-# (shared/seed paper; SPEC §2). A reproduction, not a physically consistent car:
+# (the paper docs/model.md §2 cites). A reproduction, not a physically consistent car:
 # gearbox ratios without the primary/final reduction, no grip cap on traction,
 # constant 2.5 g braking that ignores grip and drag.
 name: ojaswat2020

@@ -1,4 +1,4 @@
-# The Ojaswat 2020 car made physically consistent (SPEC §3): overall drive ratio,
+# The Ojaswat 2020 car made physically consistent (docs/model.md §3): overall drive ratio,
 # power cap, traction and braking capped by tyre grip, aero drag during braking,
 # and a friction ellipse so corner exit is grip-limited.
 name: ojaswat2020_consistent
@@ -33,7 +33,7 @@ sources:
   power_cap_w: "paper text: 69 kW at 12 000 rpm (54.9 N·m × 12 000 rpm = 69.0 kW, so the cap meets the torque at the redline)"
   drivetrain_efficiency: "not given by the paper; 1.0 keeps its figures comparable (set ~0.9 for a chain drive)"
   gear_ratios: "paper gearsel(): gearbox ratios"
-  final_drive_ratio: "inferred: 12 000 rpm at the top of each of the paper's speed bands with a 0.2286 m wheel gives overall ≈ 4.30 × the gearbox ratio for every gear (SPEC §3)"
+  final_drive_ratio: "inferred: 12 000 rpm at the top of each of the paper's speed bands with a 0.2286 m wheel gives overall ≈ 4.30 × the gearbox ratio for every gear (docs/model.md §3)"
   redline_rpm: "paper text: max engine speed 12 000 rpm"
   brake_decel_m_s2: "null: braking is μ N (incl. downforce) plus drag and rolling"
   friction_ellipse: "lateral use reduces the longitudinal grip: sqrt((μN)² − F_lat²); the corner cap is the speed the car can hold"

@@ -1,6 +1,6 @@
 """Evaluation of a driven lap against the QSS optimum: lap time, segments, braking points.
 
-Braking points of an agent (SPEC §7): a braking phase is a maximal run of steps with the
+Braking points of an agent (docs/model.md §7): a braking phase is a maximal run of steps with the
 pedal below ``brake_threshold`` (default −0.2: the driver is on the brakes with at least a
 fifth of full braking, as brake-pressure thresholds do in data analysis; a light lift
 below coasting, which PPO policies often trail into a braking zone, is not a braking point —

@@ -4,7 +4,7 @@ The endurance is driven on the **unrolled** course: ``laps`` copies of the lap j
 track (``unrolled_track``), so the first lap is a standing start, every later lap is flying, and the
 finish is free (the car may cross the line at any speed: it stops after the line). A ``LapEngine``
 on that track steps the cars with the FSLap kernel (the traction energy is its ``ST_ENERGY``
-column, SPEC §8); this module adds only the endurance's bookkeeping: the energy budget (running
+column, docs/model.md §8); this module adds only the endurance's bookkeeping: the energy budget (running
 dry ends the run as a DNF), the driver change, the strategy decisions and the points.
 
 **Driver change** (FSAE D.12.12, scored per D.12.13.1: the time of the change is not part of the
@@ -119,7 +119,7 @@ _Number = Annotated[float, Field(allow_inf_nan=False)]
 class EnduranceConfig(StrictSettings):
     """Everything that defines an FSEndurance task (the env's constructor arguments), validated.
 
-    The energy budget is one of ``energy_kj`` (traction energy at the wheel, SPEC §8),
+    The energy budget is one of ``energy_kj`` (traction energy at the wheel, docs/model.md §8),
     ``energy_fraction`` (of the flat-out run's), ``fuel_l`` or ``battery_kwh`` (at the source,
     converted through the vehicle's energy source, ``models/energy_source``); none given: 85 % of
     the flat-out energy. Bad values raise ``InputError`` with one line naming the argument (the

@@ -725,7 +725,7 @@ def lap_summary(engine: LapEngine, state: Sequence[float], out: Sequence[float])
         "overspeed_steps": int(state[lay.ST_OVER_STEPS]),
         "max_overspeed_m_s": float(state[lay.ST_MAX_EXCESS]),
         "start_s_m": float(state[lay.ST_START]),
-        "traction_energy_kj": float(state[lay.ST_ENERGY]) / 1000.0,  # SPEC §8
+        "traction_energy_kj": float(state[lay.ST_ENERGY]) / 1000.0,  # docs/model.md §8
         **{f"return_{name}_s": float(state[lay.ST_RET0 + k]) for k, name in enumerate(lay.REWARD_PARTS)},
     }
 

@@ -14,7 +14,7 @@ maximum is at one end of the overlap, and that is compared with the piece's cap.
 the cap the tyres slide (``slide_speed``), and the excess is reported (beyond the
 tolerance, the car has left the track).
 The finish line is found inside its sub-step, so lap times are not rounded to dt.
-Each sub-step adds its traction energy (SPEC §8) to the state column ``ST_ENERGY``
+Each sub-step adds its traction energy (docs/model.md §8) to the state column ``ST_ENERGY``
 (``add_traction_energy``).
 Each car drives its own track of the packed layout (``layout``'s note): its pieces are the
 global indices [ST_P0, ST_P1), and its length and closed flag are in its row.
@@ -258,7 +258,7 @@ def move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs):
 
 @njit(cache=True, inline="always")
 def traction_work(v0, a0, a, h, ds, p):
-    """SPEC §8: the traction energy [J] of a sub-step of length h from speed ``v0`` that covered
+    """docs/model.md §8: the traction energy [J] of a sub-step of length h from speed ``v0`` that covered
     ``ds`` [m] at the midpoint acceleration ``a`` = pedal_accel(u, v½, κ), v½ = v0 + ½ h a0.
 
     pedal_accel is linear in u ∈ [0, 1] from coasting a₀ = −R(v½)/m to a⁺, so the powertrain's
@@ -323,5 +323,5 @@ def advance_car(states, b, pedal, cfg, piece_s, piece_kappa, piece_cap, p, outs)
             a = midpoint_accel(states, b, pedal, h, a0, piece_kappa, p)
             v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
             move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs)
-            add_traction_energy(states, b, v0, a0, a, h, states[b, ST_TRAV] - trav0, p)  # SPEC §8
+            add_traction_energy(states, b, v0, a0, a, h, states[b, ST_TRAV] - trav0, p)  # docs/model.md §8
     states[b, ST_T] += outs[b, OUT_DT]

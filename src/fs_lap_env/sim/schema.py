@@ -145,7 +145,7 @@ STATE: tuple[Column, ...] = (
     Column("ST_TIME_LIMIT", "s", "episode clock limit (truncation)"),
     Column("ST_QSS_FIRST", "s", "QSS time of the first lap (the standing lap of a standing run)"),
     Column("ST_PROGRESS_RATE", "s/m", 'progress_reward="distance": QSS time of the run / its distance'),
-    Column("ST_ENERGY", "J", "SPEC §8: this episode's traction energy at the wheel, Σ F·Δs over the "
+    Column("ST_ENERGY", "J", "docs/model.md §8: this episode's traction energy at the wheel, Σ F·Δs over the "
            "sub-steps (kernel.add_traction_energy); 0 while braking or coasting"),
     Column("ST_VEHICLE0", "1", "the episode's factor on each randomised vehicle parameter, observed as "
            "(factor − 1) / range in [−1, 1], in RANDOMISABLE order; the first cfg[CF_VEHICLE_OBS] "

@@ -156,7 +156,7 @@ def general_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs):
     """Car ``b``'s sub-step given its accelerations: ``kernel.move_substep`` and its traction energy."""
     v0, trav0 = states[b, ST_V], states[b, ST_TRAV]
     move_substep(states, b, h, a0, a, cfg, piece_s, piece_cap, p, outs)
-    # SPEC §8 traction energy of the sub-step into ST_ENERGY
+    # docs/model.md §8 traction energy of the sub-step into ST_ENERGY
     add_traction_energy(states, b, v0, a0, a, h, states[b, ST_TRAV] - trav0, p)
 
 

@@ -59,6 +59,6 @@ def summary_rows(states, outs, ended, qss_total_s, rows):
         rows[8, b] = states[b, ST_OVER_STEPS]
         rows[9, b] = states[b, ST_MAX_EXCESS]
         rows[10, b] = states[b, ST_START]
-        rows[11, b] = states[b, ST_ENERGY] / 1000.0  # SPEC §8 traction energy [kJ]
+        rows[11, b] = states[b, ST_ENERGY] / 1000.0  # docs/model.md §8 traction energy [kJ]
         for k in range(N_PARTS):
             rows[ROW_RET0 + k, b] = states[b, ST_RET0 + k]

@@ -1,6 +1,6 @@
-"""Energy-optimal lap: the minimum lap time with traction energy ≤ a budget (SPEC §8).
+"""Energy-optimal lap: the minimum lap time with traction energy ≤ a budget (docs/model.md §8).
 
-The problem is the QSS's (SPEC §5) with one more constraint: choose v(s) to minimise
+The problem is the QSS's (docs/model.md §5) with one more constraint: choose v(s) to minimise
 T = ∫ ds / v subject to ``dw/ds = 2a``, ``a ∈ [−a⁻(v, κ), a⁺(v, κ)]``, ``v ≤ v_lim(κ)`` and
 E = ∫ F ds ≤ budget with the traction force F = max(0, m a + R(v)) (``models/energy.py``),
 R = F_drag + F_roll = k w + c₀ linear in w = v².
@@ -92,7 +92,7 @@ def _interval(s, x, lo, hi):
 @njit(cache=True, inline="always")
 def _curve_energy(wa, wb, d, braking, m, k, c0):
     """Traction energy along v² linear from wa to wb over d [m] [J]: kinetic energy gained plus
-    resistance work on a throttle curve (SPEC §8, exact at constant acceleration), none braking."""
+    resistance work on a throttle curve (docs/model.md §8, exact at constant acceleration), none braking."""
     if braking or d <= 0.0:
         return 0.0
     f = 0.5 * m * (wb - wa) + (k * 0.5 * (wa + wb) + c0) * d
@@ -662,7 +662,7 @@ def qss_interval_energy_j(qss: QSSResult) -> np.ndarray:
 
 
 def qss_energy_kj(qss: QSSResult) -> float:
-    """Traction energy of a QSS lap [kJ]: the 100 % budget of that track and car (SPEC §8), the sum
+    """Traction energy of a QSS lap [kJ]: the 100 % budget of that track and car (docs/model.md §8), the sum
     of ``qss_interval_energy_j``."""
     cached = getattr(qss, "_traction_energy_kj", None)
     if cached is not None:

@@ -8,7 +8,7 @@ nodes, one acceleration a_i and one traction force F_i per interval::
                m a_i + R(w̄_i) ≤ T G η / r_w,  (m a_i + R) √w̄_i ≤ P η,  m a_i + R ≤ μ N(w̄_i)
                m a_i + R(w̄_i) ≥ −μ N(w̄_i)                           grip-limited braking
                w_i ≤ v_lim(κ)², w_i ≤ v_redline²                      corner caps, rev limiter
-               F_i ≥ m a_i + R(w̄_i),  F_i ≥ 0,  Σ F_i ds_i ≤ budget   traction energy (SPEC §8)
+               F_i ≥ m a_i + R(w̄_i),  F_i ≥ 0,  Σ F_i ds_i ≤ budget   traction energy (docs/model.md §8)
                w_0 = 0 (standing) or w_0 = w_N (flying)
 
 with w̄_i the interval's mean w. This is the same envelope as ``models/vehicle.py`` for a car with

@@ -51,7 +51,7 @@ from fs_lap_env.solvers.passes import (
     resolve_inputs,
 )
 
-DEFAULT_RESOLUTION_M = 0.05  # the grid of the CLI and the envs (SPEC; braking points within 1 mm)
+DEFAULT_RESOLUTION_M = 0.05  # the grid of the CLI and the envs (docs/model.md; braking points within 1 mm)
 AUTO_CELL_M = 2.5  # resolution_m=None: every piece split into equal cells of at most this [m] …
 AUTO_MIN_CELLS = 2000  # … and of at most lap length / AUTO_MIN_CELLS
 STEP_RTOL = 1e-3  # local error allowed per Heun step, relative to max(v², 1 m²/s²) (see _step)
@@ -510,7 +510,7 @@ class QSSResult:
 
     @cached_property
     def braking_zones(self) -> list[BrakingZone]:
-        """Braking zones (SPEC §7): where the brake curve sets the speed below the throttle curve
+        """Braking zones (docs/model.md §7): where the brake curve sets the speed below the throttle curve
         and the cap. Each braking point is found inside its interval (where the full-throttle and
         full-brake curves, linear in v² there, cross), so a zone shorter than one interval is found
         too."""
