@@ -280,3 +280,18 @@ def test_cone_yaml_with_sides_swapped_is_refused(tmp_path):
     with pytest.raises(InputError, match=r"swapped.yaml: the left \(blue\) cones lie on the right") as err:
         load_track(write(tmp_path / "swapped.yaml", yaml.safe_dump(doc)))
     assert_one_line(str(err.value))
+
+
+def test_a_spline_loaded_track_written_as_csv_loads_back_to_the_same_pieces(tmp_path):
+    """``write_track`` of a Track built from a bare centre line (here the shipped cone map, loaded
+    through the smoothing spline) writes its piece boundaries with each piece's curvature: the file
+    loads to the same pieces (same count, tightest radius, length and lap), not to a new spline."""
+    from fs_lap_env.solvers.qss_grid import lap_time
+
+    track = load_track("cone_map_example")
+    again = load_track(str(write_track(track, tmp_path / "again.csv")))
+    assert len(again.piece_kappa) == len(track.piece_kappa)
+    assert np.abs(again.piece_kappa).max() == pytest.approx(np.abs(track.piece_kappa).max(), rel=1e-6)
+    assert again.piece_s_m[-1] == pytest.approx(track.piece_s_m[-1], rel=1e-5)
+    car = "ojaswat2020_consistent"
+    assert lap_time(again, car) == pytest.approx(lap_time(track, car), rel=1e-5)

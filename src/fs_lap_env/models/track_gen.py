@@ -708,8 +708,13 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
         return _write_centreline_track(layout.track, layout.centreline_m, layout.track_width_m, path,
                                        f"generated {layout.kind} layout")
     if isinstance(layout, Track) and layout.xy_m is not None:  # a centre-line Track (e.g. a circuit)
-        return _write_centreline_track(layout, layout.xy_m[:-1] if layout.closed else layout.xy_m, 4.0, path,
-                                       "centre-line track")
+        # its piece boundaries with each piece's curvature: the file loads to the same pieces (the
+        # loader's curvature path), not to a new smoothing spline through the boundaries
+        points = layout.xy_m[:-1] if layout.closed else layout.xy_m
+        kappa = np.asarray(layout.piece_kappa, dtype=float)
+        if len(kappa) < len(points):  # an open line: no piece after its last point
+            kappa = np.concatenate([kappa, [0.0]])
+        return _write_centreline_track(layout, points, 4.0, path, "centre-line track", kappa_radpm=kappa)
     track, rows = _segment_rows(layout)
     width = layout.track_width_m if isinstance(layout, GeneratedLayout) else 4.0
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -747,18 +752,24 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
 
 
 def _write_centreline_track(track: Track, points_m: np.ndarray, width_m: float, path: Path,
-                            what: str) -> Path:
+                            what: str, kappa_radpm: np.ndarray | None = None) -> Path:
     """A centre-line track (the circuit kind, or any Track from a centre line): .csv gets ``points_m``
     (a circuit layout: the very points its Track was built from, in full precision, so loading the file
-    gives the same Track), a segment file the Track's constant-curvature pieces as straights and arcs
-    (the same pieces, so the same QSS lap)."""
+    gives the same Track; with ``kappa_radpm``, the curvature of each step to the next point as the
+    ``kappa_radpm`` column, so it loads to those pieces), a segment file the Track's constant-curvature
+    pieces as straights and arcs (the same pieces, so the same QSS lap)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     half = 0.5 * width_m
     if path.suffix == ".csv":
         with path.open("w") as fh:
-            fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
-            for x, y in points_m:
-                fh.write(f"{float(x)!r},{float(y)!r},{half:g},{half:g}\n")
+            if kappa_radpm is None:
+                fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m\n")
+                for x, y in points_m:
+                    fh.write(f"{float(x)!r},{float(y)!r},{half:g},{half:g}\n")
+            else:
+                fh.write("x_m,y_m,w_tr_right_m,w_tr_left_m,kappa_radpm\n")
+                for (x, y), k in zip(points_m, kappa_radpm):
+                    fh.write(f"{float(x)!r},{float(y)!r},{half:g},{half:g},{float(k)!r}\n")
         return path
     lengths = np.diff(track.piece_s_m)
     segs = []
