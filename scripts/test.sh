@@ -7,9 +7,11 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 FS_LAP_EXTRAS="dev,ray" source "$ROOT/scripts/setup_venv.sh"
 cd "$ROOT"
-WORKERS="${FS_LAP_TEST_WORKERS:-$(nproc 2>/dev/null || echo 1)}"
-XDIST=()
+WORKERS="${FS_LAP_TEST_WORKERS:-$(python -c 'import os; print(os.cpu_count() or 1)')}"
+case "$WORKERS" in
+  ''|*[!0-9]*) echo "scripts/test.sh: FS_LAP_TEST_WORKERS=$WORKERS is not allowed (a whole number of workers; 0 or 1: in this process, e.g. for --pdb)" >&2; exit 2 ;;
+esac
 if [ "$WORKERS" -gt 1 ]; then
-  XDIST=(-n "$WORKERS" --dist loadgroup)
+  exec python -m pytest -q -n "$WORKERS" --dist loadgroup "$@"
 fi
-exec python -m pytest -q "${XDIST[@]}" "$@"
+exec python -m pytest -q "$@"

@@ -295,3 +295,13 @@ def test_a_spline_loaded_track_written_as_csv_loads_back_to_the_same_pieces(tmp_
     assert again.piece_s_m[-1] == pytest.approx(track.piece_s_m[-1], rel=1e-5)
     car = "ojaswat2020_consistent"
     assert lap_time(again, car) == pytest.approx(lap_time(track, car), rel=1e-5)
+
+
+def test_benchmark_refuses_a_suite_beside_a_tracks_folder(tmp_path, capsys):
+    """``--suite`` and ``--tracks`` choose the tracks two ways: both at once is one line and exit 2,
+    before any lap is driven (the suite was silently ignored)."""
+    assert cli_main(["benchmark", "--agent", "qss-reference", "--suite", "smoke", "--tracks",
+                     str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert_one_line(err.strip())
+    assert "--suite smoke" in err and "--tracks" in err

@@ -21,7 +21,7 @@ def add_parser(commands: CommandRegistry) -> None:
                    help="agent folder, a model .zip (with --config) or qss-reference / cautious / random; "
                         "repeat it for several training seeds of one recipe (adds IQM with a 95 %% "
                         "bootstrap CI)")
-    b.add_argument("--suite", default=DEFAULT_SUITE, choices=list(SUITES),
+    b.add_argument("--suite", default=None, choices=list(SUITES),
                    help=f"track suite (default {DEFAULT_SUITE}: "
                         f"{SUITES[DEFAULT_SUITE][0]})")
     b.add_argument("--tracks", metavar="DIR",
@@ -62,6 +62,10 @@ def cmd_benchmark(args) -> int:
 
     torch.set_num_threads(1)
     results: list[dict[str, Any]] = []
+    if args.suite is not None and args.tracks is not None:
+        raise InputError(f"--suite {args.suite} and --tracks {args.tracks}: give one of them (a held-out "
+                         "suite, or a folder of your own tracks)")
+    suite = args.suite if args.suite is not None else DEFAULT_SUITE
     if args.config and all(Path(a).is_dir() for a in args.agent):
         raise InputError(f"--config {args.config}: every --agent is an agent folder with its own env "
                          "settings; --config is for a bare model .zip or a baseline (leave it out)")
@@ -76,7 +80,7 @@ def cmd_benchmark(args) -> int:
                 print(f"  {label} · {row['track']}: finished {row['finished']} ratio {ratio}",
                       file=sys.stderr)
 
-        res = run_benchmark(make, kwargs, label, suite=args.suite, progress=progress, tracks_dir=args.tracks)
+        res = run_benchmark(make, kwargs, label, suite=suite, progress=progress, tracks_dir=args.tracks)
         results.append(res)
         print(f"agent {label} · suite {res['suite']} · vehicle {res['vehicle']}")
         print("\n".join(format_table(res)))
