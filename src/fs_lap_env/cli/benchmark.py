@@ -58,7 +58,7 @@ def cmd_benchmark(args) -> int:
     import torch
 
     from fs_lap_env.report.analysis import finite_json
-    from fs_lap_env.rl.benchmark import across_runs, format_table, run_benchmark
+    from fs_lap_env.rl.benchmark import DEFAULT_SUITE, across_runs, format_table, run_benchmark
 
     torch.set_num_threads(1)
     results: list[dict[str, Any]] = []
