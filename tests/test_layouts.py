@@ -305,3 +305,33 @@ def test_benchmark_refuses_a_suite_beside_a_tracks_folder(tmp_path, capsys):
     err = capsys.readouterr().err
     assert_one_line(err.strip())
     assert "--suite smoke" in err and "--tracks" in err
+
+
+@pytest.mark.parametrize("pose", [[float("nan"), 0.0, 0.0], [True, 0.0], ["0", 0.0], 5.0])
+def test_cone_yaml_with_a_bad_starting_pose_is_refused(tmp_path, pose):
+    """A starting pose that is not finite numbers is refused in one line, naming the field (a NaN
+    pose silently moved the start to the first centre point)."""
+    _, yml, _ = _cone_files(tmp_path, OVAL, "oval")
+    doc = yaml.safe_load(yml.read_text())
+    doc["starting_pose_front_wing"] = pose
+    with pytest.raises(InputError, match="starting_pose_front_wing") as err:
+        load_track(write(tmp_path / "bad_pose.yaml", yaml.safe_dump(doc)))
+    assert_one_line(str(err.value))
+
+
+def test_benchmark_folder_checks_every_file_against_the_settings_before_any_lap(tmp_path):
+    """A folder whose second file is an open run, benchmarked with two-lap settings, is refused before
+    the first file's lap is driven (the refusal came only when the benchmark reached that file)."""
+    from fs_lap_env.rl.agents import QSSReferenceAgent
+    from fs_lap_env.rl.benchmark import run_benchmark
+
+    folder = tmp_path / "mine"
+    xy = lemniscate(100, 60.0)
+    write(folder / "a_eight.csv", "x_m,y_m\n" + "".join(f"{x:.9f},{y:.9f}\n" for x, y in xy))
+    write(folder / "b_straight_open.csv", "x_m,y_m\n" + "".join(f"{5.0 * i:.3f},0\n" for i in range(40)))
+    driven = []
+    with pytest.raises(InputError, match="laps") as err:
+        run_benchmark(QSSReferenceAgent, {"laps": 2}, "qss-reference", progress=driven.append,
+                      tracks_dir=folder)
+    assert_one_line(str(err.value))
+    assert driven == []

@@ -173,8 +173,14 @@ def cone_map_from_mapping(data: dict, where: str) -> ConeMap:
             pts.append((float(cone[0]), float(cone[1])))
         sides[key] = _array(pts)
     start = None
-    pose = data.get("starting_pose_front_wing", data.get("starting_pose"))
-    if isinstance(pose, list) and len(pose) >= 2 and all(isinstance(v, (int, float)) for v in pose[:2]):
+    pose_key = "starting_pose_front_wing" if "starting_pose_front_wing" in data else "starting_pose"
+    pose = data.get(pose_key)
+    if pose is not None:
+        if (not isinstance(pose, (list, tuple)) or len(pose) < 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pose[:2])
+                or not all(math.isfinite(float(v)) for v in pose[:2])):
+            raise InputError(f"{where}: field '{pose_key}': expected [x, y(, heading)] finite numbers [m], "
+                             f"got {pose!r}")
         start = (float(pose[0]), float(pose[1]))
     return ConeMap(sides["cones_left"], sides["cones_right"],
                    np.vstack([sides["cones_orange"], sides["cones_orange_big"]]), ordered=True,

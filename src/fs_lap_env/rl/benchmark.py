@@ -168,17 +168,20 @@ def run_benchmark(make_driver: Callable[[Any], Any], env_kwargs: dict[str, Any],
     tracks, all). A folder's rows also carry the file (``file``)."""
     from fs_lap_env.envs.lap import FSLapEnv
     from fs_lap_env.rl.agents import run_episode
+    from fs_lap_env.sim.engine import LapConfig, lap_inputs
 
+    kwargs = {k: v for k, v in env_kwargs.items() if k not in ("track", "track_seeds", "track_kind")}
     if tracks_dir is not None:
         tracks = folder_tracks(tracks_dir)
-        for st in tracks:  # a file that does not load stops the run before any lap (loads are cached)
-            st.load()
+        # a file that does not load, or that the agent's settings cannot drive (laps on an open run),
+        # stops the run before any lap (loads are cached; no QSS is solved here)
+        for st in tracks:
+            lap_inputs(LapConfig(track=st.load(), **kwargs))
         suite = f"folder {tracks_dir}"
         description = f"the {len(tracks)} track files in {tracks_dir}"
     else:
         tracks = suite_tracks(suite)
         description = SUITES[suite][0]
-    kwargs = {k: v for k, v in env_kwargs.items() if k not in ("track", "track_seeds", "track_kind")}
     rows = []
     for st in tracks:
         env = FSLapEnv(track=st.load(), **kwargs)
