@@ -396,8 +396,10 @@ def test_write_track_of_a_centreline_track_keeps_its_pieces(tmp_path):
     seg = load_track(write_track(track, tmp_path / "c.yaml"))
     np.testing.assert_allclose(seg.piece_s_m, track.piece_s_m, rtol=0, atol=1e-9)
     assert lap_time(seg, "ojaswat2020_consistent", resolution_m=0.5) == pytest.approx(t0, rel=1e-9)
-    back = load_track(write_track(track, tmp_path / "c.csv"))  # its spline points, through the loader again
-    assert back.length_m == pytest.approx(track.length_m, rel=1e-3)
+    # its pieces with their curvature column: the same pieces, each boundary within 2 mm (the loader
+    # takes each piece's length from its chord and curvature, the spline from its own quadrature)
+    back = load_track(write_track(track, tmp_path / "c.csv"))
+    np.testing.assert_allclose(back.piece_s_m, track.piece_s_m, rtol=0, atol=2e-3)
 
 
 def test_circuit_features_and_speeds():

@@ -83,7 +83,7 @@ def cmd_generate(args) -> int:
 def cmd_import(args) -> int:
     from fs_lap_env.errors import InputError
     from fs_lap_env.models import cones
-    from fs_lap_env.models.track import _read_mapping, load_cone_file, track_from_segments
+    from fs_lap_env.models.track import _read_mapping, load_cone_file
     from fs_lap_env.models.track_gen import write_track
 
     src = Path(args.file)
@@ -105,10 +105,8 @@ def cmd_import(args) -> int:
     with write_output(out) as scratch:
         if out.suffix == ".csv":
             cones.write_centreline_csv(line, track, scratch)
-        else:
-            seg_track = track_from_segments(track.name, cones.pieces_as_segments(track),
-                                            source=track.source, description=f"built from {src.name}")
-            write_track(seg_track, scratch)
+        else:  # the Track's constant-curvature pieces as straights and arcs
+            write_track(track, scratch, width_m=float((line.w_left_m + line.w_right_m).mean()))
     if args.plot:
         from fs_lap_env.report.render import plot_cone_map
 

@@ -359,16 +359,3 @@ def write_centreline_csv(line: ConeCentreline, track, path: Path) -> Path:
         for (x, y), i, k in zip(xy, nearest, track.piece_kappa):
             fh.write(f"{x:.6f},{y:.6f},{line.w_right_m[i]:.4f},{line.w_left_m[i]:.4f},{float(k)!r}\n")
     return Path(path)
-
-
-def pieces_as_segments(track) -> list[dict]:
-    """The track's constant-curvature pieces as segment-file rows (straights and arcs)."""
-    rows = []
-    for i, (length, k) in enumerate(zip(np.diff(track.piece_s_m), track.piece_kappa), start=1):
-        if abs(k) < 1.0 / 1e6:
-            rows.append({"name": f"P{i}", "type": "straight", "length_m": float(length)})
-        else:
-            rows.append({"name": f"P{i}", "type": "arc", "length_m": float(length),
-                         "radius_m": float(1.0 / abs(k)),
-                         "turn": "left" if k > 0 else "right"})
-    return rows

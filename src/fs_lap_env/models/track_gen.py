@@ -691,8 +691,11 @@ def _segment_rows(layout: GeneratedLayout | Track) -> tuple[Track, list[dict]]:
     return track, rows
 
 
-def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float = 1.0) -> Path:
+def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float = 1.0,
+                width_m: float | None = None) -> Path:
     """Write a segment file (.yaml/.yml/.toml) or a centre-line CSV (.csv) that ``load_track`` reads.
+
+    ``width_m``: the track width [m] written for a Track (a generated layout has its own; default 4 m).
 
     The CSV has ``x_m, y_m, w_tr_right_m, w_tr_left_m, kappa_radpm`` every ~``ds_m`` metres (half
     the track width each side; the points exactly on the arcs, 1 µm rounding; the curvature of the
@@ -714,9 +717,11 @@ def write_track(layout: GeneratedLayout | Track, path: str | Path, ds_m: float =
         kappa = np.asarray(layout.piece_kappa, dtype=float)
         if len(kappa) < len(points):  # an open line: no piece after its last point
             kappa = np.concatenate([kappa, [0.0]])
-        return _write_centreline_track(layout, points, 4.0, path, "centre-line track", kappa_radpm=kappa)
+        return _write_centreline_track(layout, points, 4.0 if width_m is None else width_m, path,
+                                       "centre-line track", kappa_radpm=kappa)
     track, rows = _segment_rows(layout)
-    width = layout.track_width_m if isinstance(layout, GeneratedLayout) else 4.0
+    own = isinstance(layout, GeneratedLayout)
+    width = layout.track_width_m if own else 4.0 if width_m is None else width_m
     path.parent.mkdir(parents=True, exist_ok=True)
     header = {"name": track.name, "description": track.description, "source": track.source,
               "closed": track.closed, "start": track.default_start}
